@@ -1,0 +1,1 @@
+"""Physics In-between Blender add-on."""

@@ -1,0 +1,1 @@
+"""bpy-free core: file formats, skeletons, rotations and the policy contract."""
