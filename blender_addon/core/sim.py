@@ -1,0 +1,221 @@
+"""N independent humanoids stepped together: stable-PD control, pushes, falls and blow-ups.
+
+Characters are stepped on a thread pool (MuJoCo releases the GIL inside ``mj_step``), one
+chunk of characters per thread, ``substeps`` physics steps per control step. Pushes are forces
+held in ``xfrc_applied`` on a named body. A blow-up (non-finite state, absurd speeds, MuJoCo's
+bad-acceleration warning) raises :class:`SimulationBlowUp` instead of producing garbage.
+No bpy or torch here.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from .humanoid import FOOT_GEOMS, HINGE_AXES, HumanoidModel
+from .kinematics import QposLayout, hinge_angle
+from .rotations import axis_angle_from_quat, quat_normalize
+from .skeleton import JOINT_INDEX, JOINT_NAMES
+
+MAX_SPEED = 200.0  # rad/s or m/s: any dof faster than this is a blow-up, not motion
+
+
+class SimulationBlowUp(RuntimeError):
+    """The physics diverged; the message names the character and the time."""
+
+
+@dataclass(frozen=True)
+class Push:
+    """A force (N, world frame) on one body from ``start_s`` for ``duration_s``."""
+
+    body: str
+    start_s: float
+    duration_s: float
+    direction: tuple[float, float, float]
+    magnitude_n: float
+
+    def force_n(self) -> np.ndarray:
+        d = np.asarray(self.direction, dtype=np.float64)
+        n = np.linalg.norm(d)
+        if not np.isfinite(n) or n < 1e-9:
+            raise ValueError(f"push on {self.body}: direction {self.direction} has no length")
+        return d / n * self.magnitude_n
+
+    def active(self, t_s: float) -> bool:
+        return self.start_s <= t_s < self.start_s + self.duration_s
+
+
+def random_pushes(seed: int, duration_s: float, interval_s: tuple[float, float] = (2.0, 4.0),
+                  magnitude_n: tuple[float, float] = (150.0, 300.0), push_s: float = 0.2,
+                  body: str = "Chest", start_s: float = 1.0) -> list[Push]:
+    """A random schedule: horizontal pushes every ``interval_s`` seconds (uniform range)."""
+    rng = np.random.default_rng(seed)
+    pushes, t = [], start_s + rng.uniform(*interval_s) * 0.5
+    while t + push_s < duration_s:
+        ang = rng.uniform(-np.pi, np.pi)
+        pushes.append(Push(body, float(t), push_s, (float(np.cos(ang)), float(np.sin(ang)), 0.0),
+                           float(rng.uniform(*magnitude_n))))
+        t += rng.uniform(*interval_s)
+    return pushes
+
+
+@dataclass(frozen=True)
+class ActuatorLayout:
+    """Which actuators drive which canonical joint: balls take an axis-angle target (3
+    actuators, gears x, y, z), hinges an angle."""
+
+    joints: tuple[str, ...]
+    first: tuple[int, ...]
+    nu: int
+
+    @staticmethod
+    def of(humanoid: HumanoidModel) -> ActuatorLayout:
+        names, first, i = [], [], 0
+        for name in JOINT_NAMES:
+            kind = humanoid.joint_kind[name]
+            if kind in ("ball", "hinge"):
+                names.append(name)
+                first.append(i)
+                i += 3 if kind == "ball" else 1
+        return ActuatorLayout(tuple(names), tuple(first), i)
+
+    def ctrl_from_pose(self, local_quat_wxyz: np.ndarray) -> np.ndarray:
+        """PD targets [..., nu] from canonical local rotations [..., J, 4]."""
+        q = quat_normalize(local_quat_wxyz)
+        out = np.zeros(q.shape[:-2] + (self.nu,))
+        for name, a in zip(self.joints, self.first):
+            k = JOINT_INDEX[name]
+            if name in HINGE_AXES:
+                out[..., a] = hinge_angle(q[..., k, :], HINGE_AXES[name])
+            else:
+                out[..., a:a + 3] = axis_angle_from_quat(q[..., k, :])
+        return out
+
+
+class BatchSim:
+    """``n`` characters of one humanoid, stepped at ``control_hz`` on ``threads`` threads."""
+
+    def __init__(self, humanoid: HumanoidModel, n: int, control_hz: int = 30,
+                 threads: int | None = None):
+        import mujoco
+
+        self._mj = mujoco
+        self.humanoid = humanoid
+        self.model = humanoid.compile()
+        self.n = n
+        self.physics_hz = humanoid.config.physics_hz
+        if self.physics_hz % control_hz:
+            raise ValueError(f"physics rate {self.physics_hz} Hz is not a multiple of the "
+                             f"control rate {control_hz} Hz")
+        self.control_hz = control_hz
+        self.substeps = self.physics_hz // control_hz
+        self.dt_control_s = 1.0 / control_hz
+        self.datas = [mujoco.MjData(self.model) for _ in range(n)]
+        self.layout = QposLayout.of(humanoid, self.model)
+        self.actuators = ActuatorLayout.of(humanoid)
+        self.time_s = np.zeros(n)
+        self.threads = max(1, min(threads or os.cpu_count() or 1, n))
+        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        self._chunks = np.array_split(np.arange(n), self.threads)
+        geom_body = self.model.geom_bodyid
+        foot_bodies = {mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, b)
+                       for b in FOOT_GEOMS}
+        self._non_foot_geom = np.array([b not in foot_bodies and b != 0 for b in geom_body])
+        self.body_id = {name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+                        for name in JOINT_NAMES}
+        self.pushes: list[list[Push]] = [[] for _ in range(n)]
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def __del__(self):
+        self.close()
+
+    # -- state -----------------------------------------------------------------------------
+    def reset(self, i: int, qpos: np.ndarray, qvel: np.ndarray | None = None,
+              time_s: float = 0.0) -> None:
+        d = self.datas[i]
+        self._mj.mj_resetData(self.model, d)
+        d.qpos[:] = qpos
+        d.qvel[:] = 0.0 if qvel is None else qvel
+        self.time_s[i] = time_s
+        self._mj.mj_forward(self.model, d)
+
+    def qpos(self) -> np.ndarray:
+        return np.stack([d.qpos for d in self.datas])
+
+    def qvel(self) -> np.ndarray:
+        return np.stack([d.qvel for d in self.datas])
+
+    def body_pos_m(self) -> np.ndarray:
+        """Shape [n, J, 3]: world positions of the canonical joints' bodies."""
+        ids = [self.body_id[name] for name in JOINT_NAMES]
+        return np.stack([d.xpos[ids] for d in self.datas])
+
+    def body_quat_wxyz(self) -> np.ndarray:
+        ids = [self.body_id[name] for name in JOINT_NAMES]
+        return np.stack([d.xquat[ids] for d in self.datas])
+
+    # -- stepping --------------------------------------------------------------------------
+    def _apply_pushes(self, i: int, t_s: float) -> None:
+        d = self.datas[i]
+        d.xfrc_applied[:] = 0.0
+        for p in self.pushes[i]:
+            if p.active(t_s):
+                d.xfrc_applied[self.body_id[p.body], :3] += p.force_n()
+
+    def _step_chunk(self, idx: np.ndarray, ctrl: np.ndarray) -> None:
+        mj, m = self._mj, self.model
+        h = 1.0 / self.physics_hz
+        for i in idx:
+            d = self.datas[i]
+            d.ctrl[:] = ctrl[i]
+            t0 = self.time_s[i]
+            for s in range(self.substeps):
+                if self.pushes[i]:
+                    self._apply_pushes(i, t0 + s * h)
+                mj.mj_step(m, d)
+
+    def step(self, ctrl: np.ndarray) -> None:
+        """One control step for every character; ``ctrl`` Shape [n, nu] (PD targets)."""
+        ctrl = np.asarray(ctrl, dtype=np.float64)
+        if ctrl.shape != (self.n, self.actuators.nu):
+            raise ValueError(f"ctrl has shape {ctrl.shape}, expected {(self.n, self.actuators.nu)}")
+        if not np.all(np.isfinite(ctrl)):
+            bad = int(np.nonzero(~np.isfinite(ctrl).all(axis=1))[0][0])
+            raise SimulationBlowUp(f"character {bad}: the controller gave non-finite PD targets "
+                                   f"at t = {self.time_s[bad]:.3f} s")
+        if self._pool is None:
+            self._step_chunk(np.arange(self.n), ctrl)
+        else:
+            list(self._pool.map(lambda c: self._step_chunk(c, ctrl), self._chunks))
+        self.time_s += self.dt_control_s
+        self.check_blowup()
+
+    def check_blowup(self) -> None:
+        bad_qacc = int(self._mj.mjtWarning.mjWARN_BADQACC)
+        for i, d in enumerate(self.datas):
+            speed = np.max(np.abs(d.qvel)) if d.qvel.size else 0.0
+            if (not np.all(np.isfinite(d.qpos)) or not np.isfinite(speed) or speed > MAX_SPEED
+                    or d.warning[bad_qacc].number > 0):
+                raise SimulationBlowUp(
+                    f"character {i}: the simulation blew up at t = {self.time_s[i]:.3f} s "
+                    f"(max joint speed {speed:.3g}); nothing was written")
+
+    def fallen(self, min_hips_m: float, min_head_m: float) -> np.ndarray:
+        """Shape [n] bool: a non-foot body touches the floor, or hips/head are too low."""
+        hips, head = self.body_id["Hips"], self.body_id["Head"]
+        out = np.zeros(self.n, dtype=bool)
+        for i, d in enumerate(self.datas):
+            nc = d.ncon
+            touching = False
+            if nc:
+                g = d.contact.geom[:nc]
+                touching = bool(np.any(self._non_foot_geom[g[:, 0]] | self._non_foot_geom[g[:, 1]]))
+            out[i] = touching or d.xpos[hips, 2] < min_hips_m or d.xpos[head, 2] < min_head_m
+        return out
