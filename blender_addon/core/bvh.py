@@ -10,21 +10,15 @@ order ("ZXY" means ``R = Rz @ Rx @ Ry``); quaternions are w, x, y, z. Joints are
 
 from __future__ import annotations
 
+import copy
 import itertools
 import re
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .rotations import (
-    euler_from_quat,
-    quat_from_axis_angle,
-    quat_from_euler,
-    quat_identity,
-    quat_mul,
-    quat_rotate,
-)
+from . import rotations as rot
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_BY_UPPER = {c.upper(): c for c in CHANNEL_NAMES}
@@ -107,21 +101,13 @@ class BvhMotion:
 
     def local_rotations_quat_wxyz(self) -> np.ndarray:
         """Shape [F, J, 4]: each joint's rotation relative to its parent (identity if none)."""
-        out = quat_identity((self.num_frames, len(self.joints)))
+        out = rot.quat_identity((self.num_frames, len(self.joints)))
         for j in range(len(self.joints)):
             cols, order = self._columns(j, "rotation")
-            if not cols:
-                continue
-            angles_rad = np.deg2rad(self.channel_values[:, cols])
-            if len(order) == 3 and set(order) == set("XYZ"):
-                out[:, j] = quat_from_euler(angles_rad, order)
-                continue
-            q = quat_identity((self.num_frames,))
-            for k, axis in enumerate(order):  # any other layout: compose the axes in order
-                rotvec = np.zeros((self.num_frames, 3))
-                rotvec[:, _AXIS[axis]] = angles_rad[:, k]
-                q = quat_mul(q, quat_from_axis_angle(rotvec))
-            out[:, j] = q
+            for col, axis in zip(cols, order, strict=True):  # intrinsic: multiply on the right
+                rotvec_rad = np.zeros((self.num_frames, 3))
+                rotvec_rad[:, _AXIS[axis]] = np.deg2rad(self.channel_values[:, col])
+                out[:, j] = rot.quat_mul(out[:, j], rot.quat_from_axis_angle(rotvec_rad))
         return out
 
     def local_translations(self) -> np.ndarray:
@@ -141,8 +127,8 @@ class BvhMotion:
             if p < 0:
                 rot_g[:, j], pos_g[:, j] = rot_l[:, j], pos_l[:, j]
             else:
-                rot_g[:, j] = quat_mul(rot_g[:, p], rot_l[:, j])
-                pos_g[:, j] = pos_g[:, p] + quat_rotate(rot_g[:, p], pos_l[:, j])
+                rot_g[:, j] = rot.quat_mul(rot_g[:, p], rot_l[:, j])
+                pos_g[:, j] = pos_g[:, p] + rot.quat_rotate(rot_g[:, p], pos_l[:, j])
         return rot_g, pos_g
 
     def with_local_rotations(self, rot_quat_wxyz: np.ndarray,
@@ -157,11 +143,11 @@ class BvhMotion:
         Other position channels are kept as they are if F is unchanged, else repeated from
         this motion's first frame.
         """
-        rot = np.asarray(rot_quat_wxyz, dtype=np.float64)
-        if rot.ndim != 3 or rot.shape[1:] != (len(self.joints), 4):
-            raise ValueError(f"rot_quat_wxyz has shape {rot.shape}, "
+        quat = np.asarray(rot_quat_wxyz, dtype=np.float64)
+        if quat.ndim != 3 or quat.shape[1:] != (len(self.joints), 4):
+            raise ValueError(f"rot_quat_wxyz has shape {quat.shape}, "
                              f"expected [F, {len(self.joints)}, 4]")
-        n = rot.shape[0]
+        n = quat.shape[0]
         values = self.channel_values if n == self.num_frames else self.channel_values[:1]
         values = np.broadcast_to(values, (n, values.shape[1])).copy()
         for j in range(len(self.joints)):
@@ -169,9 +155,9 @@ class BvhMotion:
             if not cols:
                 continue
             if len(order) == 3 and set(order) == set("XYZ"):
-                angles_rad = euler_from_quat(rot[:, j], order)
+                angles_rad = rot.euler_from_quat(quat[:, j], order)
             elif len(order) == 1:  # the twist about the single axis
-                angles_rad = 2.0 * np.arctan2(rot[:, j, 1 + _AXIS[order]], rot[:, j, 0])[:, None]
+                angles_rad = 2.0 * np.arctan2(quat[:, j, 1 + _AXIS[order]], quat[:, j, 0])[:, None]
             else:
                 raise ValueError(f"joint {self.joints[j].name!r}: cannot express rotations in "
                                  f"channel order {order!r}")
@@ -183,15 +169,13 @@ class BvhMotion:
                                  "position channels for root_translation")
             trans = np.asarray(root_translation, dtype=np.float64).reshape(n, 3)
             values[:, cols] = trans[:, [_AXIS[a] for a in axes]]
-        return BvhMotion([replace(jt) for jt in self.joints],
+        return BvhMotion(copy.deepcopy(self.joints),
                          self.frame_time_s if frame_time_s is None else float(frame_time_s),
                          values, self.source)
 
     def copy(self) -> BvhMotion:
-        joints = [replace(j, offset=j.offset.copy(),
-                          end_site=None if j.end_site is None else j.end_site.copy())
-                  for j in self.joints]
-        return BvhMotion(joints, self.frame_time_s, self.channel_values.copy(), self.source)
+        """A deep copy: joints (with their arrays) and channel values."""
+        return copy.deepcopy(self)
 
 
 class _Tokens:
@@ -223,14 +207,10 @@ class _Tokens:
         return line
 
     def floats(self, count: int, what: str) -> np.ndarray:
-        vals = []
-        for _ in range(count):
-            tok, line = self.next(what)
-            vals.append(_finite_float(tok, self.source, line, what))
-        return np.array(vals)
+        return np.array([_finite_float(*self.next(what), self.source, what) for _ in range(count)])
 
 
-def _finite_float(tok: str, source: str, line: int, what: str) -> float:
+def _finite_float(tok: str, line: int, source: str, what: str) -> float:
     try:
         value = float(tok)
     except ValueError:
@@ -304,18 +284,15 @@ def parse_bvh(text: str, source: str = "<string>") -> BvhMotion:
     rest = [(n, ln) for n, ln in enumerate(lines[motion_at + 1:], motion_at + 2) if ln.strip()]
     header = []
     for regex, what in ((_FRAMES_RE, "'Frames: N'"), (_FRAME_TIME_RE, "'Frame Time: seconds'")):
-        if len(header) >= len(rest):
-            raise BvhError(source, len(lines), f"file ends while expecting {what}")
-        n, ln = rest[len(header)]
-        match = regex.match(ln)
-        if not match:
+        n, ln = rest[len(header)] if len(header) < len(rest) else (len(lines), "end of file")
+        if not (match := regex.match(ln)):
             raise BvhError(source, n, f"expected {what}, got {ln.strip()!r}")
         header.append((n, match.group(1)))
     (frames_line, frames_tok), (time_line, time_tok) = header
     if not re.fullmatch(r"\+?\d+", frames_tok) or int(frames_tok) == 0:
         raise BvhError(source, frames_line,
                        f"Frames must be a positive integer, got {frames_tok!r}")
-    frame_time_s = _finite_float(time_tok, source, time_line, "Frame Time")
+    frame_time_s = _finite_float(time_tok, time_line, source, "Frame Time")
     if frame_time_s <= 0.0:
         raise BvhError(source, time_line, f"Frame Time must be positive, got {time_tok!r}")
     num_frames = int(frames_tok)
@@ -343,7 +320,7 @@ def _parse_frames(rows: list[tuple[int, str]], num_frames: int, channel_names: l
     except ValueError:
         values = None
     if values is None or not np.isfinite(values).all():  # slow path: name the culprit
-        values = np.array([[_finite_float(tok, source, n, channel)
+        values = np.array([[_finite_float(tok, n, source, channel)
                             for tok, channel in zip(toks, channel_names, strict=True)]
                            for (n, _), toks in zip(rows, split, strict=True)])
     return values.reshape(num_frames, width)
@@ -355,29 +332,26 @@ def read_bvh(path: str | Path) -> BvhMotion:
     return parse_bvh(text, source=str(path))
 
 
-def _fmt(values: np.ndarray, precision: int) -> str:
-    return " ".join(f"{v:.{precision}f}" for v in values)
-
-
 def write_bvh(motion: BvhMotion, path: str | Path, precision: int = 6) -> None:
     """Write ``motion`` as a tab-indented BVH file, values with ``precision`` decimals."""
-    children: dict[int, list[int]] = {}
-    for j, p in enumerate(motion.parents):
-        children.setdefault(int(p), []).append(j)
+    children = {j: np.flatnonzero(motion.parents == j) for j in range(len(motion.joints))}
     out, order = ["HIERARCHY"], []
+
+    def fmt(values: np.ndarray) -> str:
+        return " ".join(f"{v:.{precision}f}" for v in values)
 
     def emit(j: int, depth: int) -> None:
         ind, joint = "\t" * depth, motion.joints[j]
         order.append(j)
         out.append(f"{ind}{'ROOT' if joint.parent < 0 else 'JOINT'} {joint.name}")
-        out.extend([f"{ind}{{", f"{ind}\tOFFSET {_fmt(joint.offset, precision)}"])
+        out.extend([f"{ind}{{", f"{ind}\tOFFSET {fmt(joint.offset)}"])
         if joint.channels:
             out.append(f"{ind}\tCHANNELS {len(joint.channels)} {' '.join(joint.channels)}")
-        for c in children.get(j, []):
-            emit(c, depth + 1)
+        for c in children[j]:
+            emit(int(c), depth + 1)
         if joint.end_site is not None:
             out.extend([f"{ind}\tEnd Site", f"{ind}\t{{",
-                        f"{ind}\t\tOFFSET {_fmt(joint.end_site, precision)}", f"{ind}\t}}"])
+                        f"{ind}\t\tOFFSET {fmt(joint.end_site)}", f"{ind}\t}}"])
         out.append(f"{ind}}}")
 
     emit(0, 0)
@@ -389,11 +363,12 @@ def write_bvh(motion: BvhMotion, path: str | Path, precision: int = 6) -> None:
     Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
 
 
-def _posed_points(motion: BvhMotion, max_frames: int = 16) -> np.ndarray:
-    """Shape [K, P, 3]: body joints and end sites in up to ``max_frames`` frames over the clip.
+def _posed_extent(motion: BvhMotion, max_frames: int = 16) -> np.ndarray:
+    """Shape [3]: the posed skeleton's extent per file axis (joints and end sites, file units).
 
-    A chain of single-child joints above the first branching joint is left out: such a top
-    joint (Bandai-Namco's ``joint_Root``) stays at the origin while the body walks away.
+    The median over up to ``max_frames`` frames spread over the clip. A chain of single-child
+    joints above the first branching joint is left out: such a top joint (Bandai-Namco's
+    ``joint_Root``) stays at the origin while the body walks away.
     """
     frames = np.unique(np.linspace(0, motion.num_frames - 1, max_frames).round().astype(int))
     sub = BvhMotion(motion.joints, motion.frame_time_s, motion.channel_values[frames])
@@ -405,18 +380,13 @@ def _posed_points(motion: BvhMotion, max_frames: int = 16) -> np.ndarray:
     keep = np.arange(top, len(motion.joints))  # depth-first order: top's subtree follows it
     ends = [j for j in keep if motion.joints[j].end_site is not None]
     tips = np.array([motion.joints[j].end_site for j in ends]).reshape(-1, 3)
-    tip_pos = pos_g[:, ends] + quat_rotate(rot_g[:, ends], tips)
-    return np.concatenate([pos_g[:, keep], tip_pos], axis=1)
-
-
-def _posed_extent(motion: BvhMotion) -> np.ndarray:
-    """Shape [3]: median over sampled frames of the posed skeleton's extent per file axis."""
-    points = _posed_points(motion)
+    tip_pos = pos_g[:, ends] + rot.quat_rotate(rot_g[:, ends], tips)
+    points = np.concatenate([pos_g[:, keep], tip_pos], axis=1)  # [K, P, 3]
     return np.median(points.max(axis=1) - points.min(axis=1), axis=0)
 
 
 def detect_up_axis(motion: BvhMotion) -> str:
-    """"X", "Y" or "Z": the file axis along which the posed skeleton is longest.
+    """The file axis ("X", "Y" or "Z") along which the posed skeleton is longest.
 
     Uses frames spread over the whole clip (median), not the rest pose (which may be a lying
     pose) nor only the first frame (which may be a T-pose, as wide as it is tall).
@@ -424,13 +394,19 @@ def detect_up_axis(motion: BvhMotion) -> str:
     return "XYZ"[int(np.argmax(_posed_extent(motion)))]
 
 
+# Posed extent of a walking adult's joints and end sites (not the stature: no head top, toes
+# touch the floor). CMU 131: 24.2 units x 0.05644 m = 1.37 m; Bandai-Namco: 1.25-1.34 m.
+TYPICAL_POSED_HEIGHT_M = 1.4
+
+
 def detect_unit_scale_m(motion: BvhMotion) -> float:
     """Metres per file unit, from the posed height H along the up axis (with end sites).
 
-    H in 120–230 → 0.01 (cm); 1.2–2.3 → 1.0 (m); 45–90 → 0.0254 (inches); else 1.7 / H.
+    H in 100–230 → 0.01 (cm); 1.0–2.3 → 1.0 (m); 40–90 → 0.0254 (inches); otherwise
+    ``TYPICAL_POSED_HEIGHT_M / H`` (CMU cgspeed: ≈ 0.058, the true CMU unit being 0.0564).
     """
-    height = float(_posed_extent(motion)[_AXIS[detect_up_axis(motion)]])
-    for low, high, scale in ((120.0, 230.0, 0.01), (1.2, 2.3, 1.0), (45.0, 90.0, 0.0254)):
+    height = float(_posed_extent(motion).max())  # the extent along detect_up_axis
+    for low, high, scale in ((100.0, 230.0, 0.01), (1.0, 2.3, 1.0), (40.0, 90.0, 0.0254)):
         if low <= height <= high:
             return scale
-    return 1.7 / height if height > 0 else 1.0
+    return TYPICAL_POSED_HEIGHT_M / height if height > 0 else 1.0

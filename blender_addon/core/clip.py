@@ -1,0 +1,135 @@
+"""Canonical clips: a mocap file mapped onto the canonical skeleton, and back onto its own rig.
+
+``load_bvh_clip`` reads a BVH, detects (or takes) its up axis and units, maps its bones (preset
+or automatic) and returns the canonical clip with everything needed to write a result back
+*with the input's own skeleton, units, axes and frame rate* (``bvh_from_canonical``).
+No bpy, mujoco or torch here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .bvh import BvhMotion, detect_unit_scale_m, detect_up_axis, read_bvh
+from .retarget import RigMap, SourceSkeleton, build_rig_map, from_canonical, to_canonical
+from .rig_names import CALIBRATION_POSES, resolve_mapping
+from .rotations import quat_identity, quat_rotate, quat_slerp
+from .skeleton import JOINT_INDEX, Skeleton
+
+
+@dataclass(frozen=True)
+class CanonicalClip:
+    """A dense canonical motion. ``root_pos_m`` Shape [T, 3]; ``local_quat_wxyz`` [T, J, 4]."""
+
+    root_pos_m: np.ndarray
+    local_quat_wxyz: np.ndarray
+    fps: float
+    skeleton: Skeleton
+    name: str = ""
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.root_pos_m.shape[0])
+
+    @property
+    def duration_s(self) -> float:
+        return (self.num_frames - 1) / self.fps
+
+    def sample(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Root positions and local rotations at arbitrary times (linear / slerp)."""
+        f = np.clip(np.asarray(times_s, dtype=np.float64) * self.fps, 0, self.num_frames - 1)
+        i0 = np.floor(f).astype(int)
+        i1 = np.minimum(i0 + 1, self.num_frames - 1)
+        w = f - i0
+        root = self.root_pos_m[i0] * (1 - w)[:, None] + self.root_pos_m[i1] * w[:, None]
+        rot = quat_slerp(self.local_quat_wxyz[i0], self.local_quat_wxyz[i1], w[:, None])
+        return root, rot
+
+    def resampled(self, fps: float) -> CanonicalClip:
+        if abs(fps - self.fps) < 1e-9:
+            return self
+        n = int(np.floor(self.duration_s * fps + 1e-6)) + 1
+        root, rot = self.sample(np.arange(n) / fps)
+        return replace(self, root_pos_m=root, local_quat_wxyz=rot, fps=float(fps))
+
+    def on_skeleton(self, target: Skeleton) -> CanonicalClip:
+        """The same motion for a character of other proportions: rotations carry over, the
+        root path scales with the hips' height."""
+        ratio = target.offsets_m[0, 2] / self.skeleton.offsets_m[0, 2]
+        return replace(self, root_pos_m=self.root_pos_m * ratio, skeleton=target)
+
+
+@dataclass(frozen=True)
+class LoadedBvh:
+    motion: BvhMotion
+    source: SourceSkeleton
+    rig_map: RigMap
+    clip: CanonicalClip
+    hips_joint: int  # BVH joint that carries the root translation
+
+
+def source_skeleton_from_bvh(motion: BvhMotion, up_axis: str | None = None,
+                             unit_scale_m: float | None = None) -> SourceSkeleton:
+    n = len(motion.joints)
+    ends = np.array([j.end_site if j.end_site is not None else np.zeros(3) for j in motion.joints])
+    return SourceSkeleton(
+        names=tuple(motion.joint_names), parents=np.asarray(motion.parents),
+        offsets=np.asarray(motion.offsets, dtype=np.float64),
+        rest_rot_quat_wxyz=quat_identity((n,)), end_offsets=ends,
+        up_axis=(up_axis or detect_up_axis(motion)).upper(),
+        unit_scale_m=float(unit_scale_m or detect_unit_scale_m(motion)),
+    )
+
+
+def _reference_basis(preset: str, names: tuple[str, ...]) -> np.ndarray | None:
+    table = CALIBRATION_POSES.get(preset)
+    if table is None:
+        return None
+    basis = quat_identity((len(names),))
+    for bone, q in table.items():
+        basis[names.index(bone)] = q
+    return basis
+
+
+def load_bvh_clip(path: str | Path, rig: str = "auto", up_axis: str | None = None,
+                  unit_scale_m: float | None = None) -> LoadedBvh:
+    """Read a BVH and map it onto the canonical skeleton (raises BvhError, RigMappingError)."""
+    motion = read_bvh(path)
+    src = source_skeleton_from_bvh(motion, up_axis, unit_scale_m)
+    preset, bones = resolve_mapping(src.names, list(src.parents), rig)
+    basis = _reference_basis(preset, src.names)
+    rot, pos = motion.global_transforms()
+    rm = build_rig_map(src, reference_basis_quat_wxyz=basis, preset=preset, bones=bones)
+    # the ankle's height when planted (5th percentile of the lower ankle) sets the hips' rest
+    # height, so the humanoid's soles meet this clip's floor
+    feet = [rm.bone_index[JOINT_INDEX[n]] for n in ("Foot_L", "Foot_R")]
+    ankle_z = quat_rotate(rm.axes_quat_wxyz, pos[:, feet])[..., 2] * src.unit_scale_m
+    ankle_h = float(np.clip(np.percentile(ankle_z.min(axis=1), 5), 0.03, 0.2))
+    rm = build_rig_map(src, reference_basis_quat_wxyz=basis, ankle_height_m=ankle_h,
+                       preset=preset, bones=bones)
+    root, local = to_canonical(rm, rot, pos)
+    clip = CanonicalClip(root, local, motion.fps, rm.skeleton, Path(path).stem)
+    hips = rm.bone_index[0]
+    carrier = hips if any("position" in c for c in motion.joints[hips].channels) else 0
+    return LoadedBvh(motion, src, rm, clip, carrier)
+
+
+def bvh_from_canonical(loaded: LoadedBvh, clip: CanonicalClip) -> BvhMotion:
+    """Write a canonical motion back with the input's skeleton, units, axes and frame rate."""
+    clip = clip.on_skeleton(loaded.clip.skeleton).resampled(loaded.motion.fps)
+    keep = loaded.motion.local_rotations_quat_wxyz()[:1]
+    basis, hips_pos = from_canonical(loaded.rig_map, loaded.source, clip.root_pos_m,
+                                     clip.local_quat_wxyz, keep)
+    # the translation lives on the carrier joint, in its parent's frame; joints above the hips
+    # are static in the files we read (Bandai's joint_Root), so subtracting their origin is exact
+    carrier = loaded.hips_joint
+    trans = hips_pos
+    parent = loaded.source.parents[carrier]
+    if parent >= 0:
+        _, pos0 = loaded.motion.global_transforms()
+        trans = hips_pos - pos0[0, parent]
+    return loaded.motion.with_local_rotations(basis, trans, 1.0 / loaded.motion.fps,
+                                              translation_joint=carrier)
