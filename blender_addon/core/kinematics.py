@@ -1,4 +1,4 @@
-"""Canonical pose <-> humanoid ``qpos``, forward kinematics, and reference features of a clip.
+"""Canonical pose <-> humanoid ``qpos``, and forward kinematics.
 
 A canonical pose is the root (Hips) position ``root_pos_m [T, 3]`` in the canonical world and
 one local rotation per joint ``local_quat_wxyz [T, J, 4]``. Because the humanoid's body frames
@@ -14,11 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .humanoid import HINGE_AXES, HumanoidModel
-from .rotations import (
-    axis_angle_from_quat, heading_angle, quat_conj, quat_from_axis_angle, quat_from_yaw, quat_mul,
-    quat_normalize, quat_rotate,
-)  # fmt: skip
-from .skeleton import END_EFFECTORS, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, Skeleton
+from .rotations import quat_from_axis_angle, quat_mul, quat_normalize, quat_rotate
+from .skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, Skeleton
 
 
 @dataclass(frozen=True)
@@ -109,84 +106,3 @@ def forward_kinematics(skeleton: Skeleton, root_pos_m: np.ndarray, local_quat_wx
             rot[:, k] = quat_mul(rot[:, p], local_quat_wxyz[:, k])
             pos[:, k] = pos[:, p] + quat_rotate(rot[:, p], skeleton.offsets_m[k])
     return rot, pos
-
-
-def facing_yaw(hips_quat_wxyz: np.ndarray) -> np.ndarray:
-    """Heading (radians about +Z) of the hips' forward (+X in the T-pose) on the ground."""
-    return heading_angle(hips_quat_wxyz)
-
-
-def local_angular_velocity(local_quat_wxyz: np.ndarray, dt_s: float) -> np.ndarray:
-    """Shape [T, J, 3]: joint angular velocities (rad/s, in the parent frame) by finite
-    differences; the last frame repeats the one before it."""
-    dq = quat_mul(local_quat_wxyz[1:], quat_conj(local_quat_wxyz[:-1]))
-    w = axis_angle_from_quat(dq) / dt_s
-    return np.concatenate([w, w[-1:]], axis=0) if len(w) else np.zeros_like(local_quat_wxyz[..., 1:])
-
-
-@dataclass(frozen=True)
-class ReferenceFeatures:
-    """Per-frame features of a canonical motion that rewards and metrics compare.
-
-    All Shape [T, ...]; positions in metres in the canonical world, velocities per second.
-    """
-
-    root_pos_m: np.ndarray  # [T, 3]
-    root_quat_wxyz: np.ndarray  # [T, 4] hips global rotation
-    root_lin_vel: np.ndarray  # [T, 3]
-    root_ang_vel: np.ndarray  # [T, 3] (world)
-    local_quat_wxyz: np.ndarray  # [T, J, 4]
-    local_ang_vel: np.ndarray  # [T, J, 3]
-    joint_pos_m: np.ndarray  # [T, J, 3]
-    end_effector_facing_m: np.ndarray  # [T, 4, 3] wrists and ankles in the facing frame
-    com_m: np.ndarray  # [T, 3]
-    com_vel: np.ndarray  # [T, 3]
-    facing_yaw: np.ndarray  # [T]
-
-
-SEGMENT_MASS_FRACTION = None  # filled lazily from humanoid to avoid a cycle
-
-
-def _com(joint_pos_m: np.ndarray, skeleton: Skeleton) -> np.ndarray:
-    """Approximate centre of mass: segment midpoints weighted by de Leva mass fractions."""
-    from .humanoid import MASS_FRACTION, MAIN_CHILD  # noqa: F401 - local to keep imports light
-
-    from .skeleton import MAIN_CHILD as CHILD
-
-    total = np.zeros(joint_pos_m.shape[:-2] + (3,))
-    wsum = 0.0
-    for name, frac in MASS_FRACTION.items():
-        k = JOINT_INDEX[name]
-        child = CHILD[name]
-        mid = joint_pos_m[..., k, :] if child is None else 0.5 * (
-            joint_pos_m[..., k, :] + joint_pos_m[..., JOINT_INDEX[child], :])
-        total = total + frac * mid
-        wsum += frac
-    return total / wsum
-
-
-def _diff(x: np.ndarray, dt_s: float) -> np.ndarray:
-    if len(x) < 2:
-        return np.zeros_like(x)
-    v = np.diff(x, axis=0) / dt_s
-    return np.concatenate([v, v[-1:]], axis=0)
-
-
-def reference_features(skeleton: Skeleton, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
-                       fps: float) -> ReferenceFeatures:
-    """Features of a dense canonical motion (kinematic, NumPy only)."""
-    dt = 1.0 / fps
-    rot, pos = forward_kinematics(skeleton, root_pos_m, local_quat_wxyz)
-    yaw = facing_yaw(rot[:, 0])
-    inv_face = quat_from_yaw(-yaw)[:, None]
-    ee = [JOINT_INDEX[n] for n in END_EFFECTORS]
-    ee_face = quat_rotate(inv_face, pos[:, ee] - root_pos_m[:, None] * np.array([1, 1, 0]))
-    root_w = axis_angle_from_quat(quat_mul(rot[1:, 0], quat_conj(rot[:-1, 0]))) / dt
-    root_w = np.concatenate([root_w, root_w[-1:]]) if len(root_w) else np.zeros((len(rot), 3))
-    com = _com(pos, skeleton)
-    return ReferenceFeatures(
-        root_pos_m=root_pos_m, root_quat_wxyz=rot[:, 0], root_lin_vel=_diff(root_pos_m, dt),
-        root_ang_vel=root_w, local_quat_wxyz=local_quat_wxyz,
-        local_ang_vel=local_angular_velocity(local_quat_wxyz, dt), joint_pos_m=pos,
-        end_effector_facing_m=ee_face, com_m=com, com_vel=_diff(com, dt), facing_yaw=yaw,
-    )

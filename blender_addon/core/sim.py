@@ -127,6 +127,7 @@ class BatchSim:
         self.body_id = {name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
                         for name in JOINT_NAMES}
         self.pushes: list[list[Push]] = [[] for _ in range(n)]
+        self.body_ids = np.array([self.body_id[name] for name in JOINT_NAMES])
 
     def close(self) -> None:
         if self._pool is not None:
@@ -166,20 +167,18 @@ class BatchSim:
         d = self.datas[i]
         d.xfrc_applied[:] = 0.0
         for p in self.pushes[i]:
-            if p.active(t_s):
+            if p.active(t_s + 1e-9):
                 d.xfrc_applied[self.body_id[p.body], :3] += p.force_n()
 
     def _step_chunk(self, idx: np.ndarray, ctrl: np.ndarray) -> None:
-        mj, m = self._mj, self.model
-        h = 1.0 / self.physics_hz
+        mj, m, nstep = self._mj, self.model, self.substeps
         for i in idx:
             d = self.datas[i]
             d.ctrl[:] = ctrl[i]
-            t0 = self.time_s[i]
-            for s in range(self.substeps):
-                if self.pushes[i]:
-                    self._apply_pushes(i, t0 + s * h)
-                mj.mj_step(m, d)
+            if self.pushes[i]:
+                # pushes act at control-step resolution (33 ms at 30 Hz)
+                self._apply_pushes(i, self.time_s[i])
+            mj.mj_step(m, d, nstep)
 
     def step(self, ctrl: np.ndarray) -> None:
         """One control step for every character; ``ctrl`` Shape [n, nu] (PD targets)."""

@@ -1,0 +1,99 @@
+"""``python -m blender_addon``: in-between a BVH file, or benchmark the core. Never imports bpy.
+
+Exit codes: 0 success; 2 bad input (one line on stderr); 3 the simulation blew up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .cli_args import PUSH_HELP, parse_push
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m blender_addon",
+                                description="Physics In-between: keys in, simulated motion out.")
+    sub = p.add_subparsers(dest="command", required=True)
+    ib = sub.add_parser("inbetween", help="take keys every INTERVAL from a BVH and in-between "
+                        "them with physics; writes a BVH with the input's own skeleton")
+    ib.add_argument("input", type=Path, help="input BVH")
+    ib.add_argument("--out", type=Path, required=True, help="output BVH")
+    ib.add_argument("--interval", type=float, default=1.0, help="seconds between keys (1.0)")
+    ib.add_argument("--policy", default=None,
+                    help="ONNX policy; default: the bundled policy if there is one, else the "
+                         "non-learned key tracker; 'none' forces the key tracker")
+    ib.add_argument("--push", action="append", default=[], metavar="SPEC", help=PUSH_HELP)
+    ib.add_argument("--random-pushes", type=int, default=None, metavar="SEED",
+                    help="add random pushes (150–300 N on the chest for 0.2 s every 2–4 s)")
+    ib.add_argument("--seed", type=int, default=0)
+    ib.add_argument("--rig", default="auto", help="auto or a preset: bandai, lafan1, "
+                    "cmu_cgspeed, cmu_fbx, mixamo")
+    ib.add_argument("--report", type=Path, default=None, help="write a JSON report here")
+    bench = sub.add_parser("bench", help="print speed figures of the core")
+    bench.add_argument("--json", action="store_true", help="print JSON")
+    bench.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    return p
+
+
+def run_inbetween_cli(args: argparse.Namespace) -> int:
+    from .core.bvh import write_bvh
+    from .core.clip import bvh_from_canonical, load_bvh_clip
+    from .core.controllers import KeyTracker, OnnxPolicy
+    from .core.defaults import DEFAULT_POLICY_FILE, default_humanoid, expected_spec
+    from .core.engine import inbetween
+    from .core.keyframes import keys_every
+
+    pushes = [parse_push(s) for s in args.push]
+    loaded = load_bvh_clip(args.input, rig=args.rig)
+    keys = keys_every(loaded.clip, args.interval)
+    policy_path = args.policy
+    if policy_path is None and DEFAULT_POLICY_FILE.is_file():
+        policy_path = str(DEFAULT_POLICY_FILE)
+    controller, humanoid = KeyTracker(), None
+    if policy_path not in (None, "none"):
+        humanoid = default_humanoid()
+        controller = OnnxPolicy(policy_path, expected_spec(humanoid))
+    result = inbetween(keys, controller=controller, humanoid=humanoid, pushes=pushes,
+                       random_push_seed=args.random_pushes, seed=args.seed,
+                       out_fps=loaded.motion.fps)
+    out = bvh_from_canonical(loaded, result.clip)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_bvh(out, args.out)
+    rep = result.report
+    falls = ", ".join(f"{t:.2f} s" for t in rep.fall_times_s) or "none"
+    print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.count} keys; "
+          f"{rep.controller}; falls: {falls}; mean key error "
+          f"{rep.to_dict()['mean_key_mpjpe_m'] * 100:.1f} cm; {rep.wall_time_s:.2f} s")
+    if args.report:
+        args.report.write_text(json.dumps({"input": str(args.input), "output": str(args.out),
+                                           "interval_s": args.interval, **rep.to_dict()},
+                                          indent=1))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from .core.bvh import BvhError
+    from .core.contract import PolicyError
+    from .core.keyframes import KeyframeError
+    from .core.rig_names import RigMappingError
+    from .core.sim import SimulationBlowUp
+
+    try:
+        if args.command == "bench":
+            from .core.bench import run_bench
+
+            figures = run_bench(seconds=args.seconds)
+            print(json.dumps(figures, indent=1) if args.json else
+                  "\n".join(f"{k}: {v}" for k, v in figures.items()))
+            return 0
+        return run_inbetween_cli(args)
+    except SimulationBlowUp as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 3
+    except (BvhError, RigMappingError, KeyframeError, PolicyError, ValueError, OSError) as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2

@@ -1,0 +1,81 @@
+"""Controllers behind one interface: ``act(obs, base_ctrl) -> PD targets``.
+
+``KeyTracker`` is the non-learned controller: PD tracking of the keys interpolated in time
+(slerp rotations, linear root), usable with no trained policy. ``OnnxPolicy`` runs an exported
+policy with ONNX Runtime (CPU provider) after validating its contract.
+No bpy or torch here; onnxruntime is imported only when a policy is loaded.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from .contract import INPUT_NAME, METADATA_KEY, OUTPUT_NAME, PolicyError, PolicySpec
+
+
+class Controller(Protocol):
+    name: str
+    observation: str | None  # "keys", "tracking", or None when it reads no observation
+
+    def act(self, obs: np.ndarray, base_ctrl: np.ndarray) -> np.ndarray:
+        """PD targets [N, nu] from observations [N, obs_dim] and the keys' interpolation as
+        PD targets [N, nu]."""
+        ...
+
+
+class KeyTracker:
+    """Track the interpolated keys with the PD servos: no learning, no balance."""
+
+    name = "key-tracker (non-learned)"
+    observation = None  # needs no observation
+
+    def act(self, obs: np.ndarray, base_ctrl: np.ndarray) -> np.ndarray:
+        return base_ctrl
+
+
+class OnnxPolicy:
+    """A policy exported by the trainer: ``obs`` → ``actions``, normaliser inside the graph."""
+
+    def __init__(self, path: str | Path, expected: PolicySpec):
+        path = Path(path)
+        if not path.is_file():
+            raise PolicyError(f"policy file {path} does not exist")
+        import onnxruntime as ort
+
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1  # deterministic and cheap at batch 1
+        opts.inter_op_num_threads = 1
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(path), opts,
+                                                providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own types for corrupt files
+            raise PolicyError(f"{path} is not a readable ONNX model: {exc}") from exc
+        meta = self.session.get_modelmeta().custom_metadata_map
+        if METADATA_KEY not in meta:
+            raise PolicyError(f"{path} has no Physics In-between policy spec in its metadata "
+                              f"(key {METADATA_KEY!r}); was it exported by `trainer export`?")
+        self.spec = PolicySpec.from_json(meta[METADATA_KEY])
+        problems = self.spec.mismatches(expected)
+        inputs = {i.name: i.shape for i in self.session.get_inputs()}
+        outputs = {o.name: o.shape for o in self.session.get_outputs()}
+        if INPUT_NAME not in inputs:
+            problems.append(f"graph inputs {list(inputs)}, expected {INPUT_NAME!r}")
+        elif inputs[INPUT_NAME][-1] not in (expected.obs_dim, None) and not isinstance(
+                inputs[INPUT_NAME][-1], str):
+            problems.append(f"graph input {INPUT_NAME!r} takes {inputs[INPUT_NAME][-1]} "
+                            f"values, expected {expected.obs_dim}")
+        if OUTPUT_NAME not in outputs:
+            problems.append(f"graph outputs {list(outputs)}, expected {OUTPUT_NAME!r}")
+        if problems:
+            raise PolicyError(f"policy {path.name} does not fit this build: " + "; ".join(problems))
+        self.name = f"policy {path.name}"
+        self.observation = self.spec.observation
+
+    def act(self, obs: np.ndarray, base_ctrl: np.ndarray) -> np.ndarray:
+        action = self.session.run([OUTPUT_NAME], {INPUT_NAME: obs.astype(np.float32)})[0]
+        action = np.asarray(action, dtype=np.float64) * self.spec.action_scale
+        return base_ctrl + action if self.spec.action_mode == "residual" else action

@@ -1,0 +1,170 @@
+"""The in-between engine: keys (+ pushes, seed, controller) -> dense simulated motion + report.
+
+Deterministic for given inputs and seed. ``run_inbetween`` is a generator of progress
+fractions (so a UI can show progress and stop it); ``inbetween`` drains it. A cancel or a
+blow-up raises before anything is returned, so callers never write partial results.
+No bpy or torch here.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .clip import CanonicalClip
+from .controllers import Controller, KeyTracker
+from .defaults import CONTROL_HZ
+from .features import features_from_datas, reference_qpos_qvel
+from .humanoid import HumanoidModel, build_humanoid
+from .keyframes import Keyframes
+from .kinematics import forward_kinematics, qpos_to_pose
+from .observation import build_observation
+from .rotations import heading_angle, wrap_angle
+from .sim import BatchSim, Push, random_pushes
+
+
+class Cancelled(RuntimeError):
+    """The user stopped the in-between; nothing was produced."""
+
+
+@dataclass(frozen=True)
+class KeyReport:
+    time_s: float
+    mpjpe_m: float
+    root_error_m: float
+    heading_error_deg: float
+
+
+@dataclass
+class InbetweenReport:
+    controller: str
+    seed: int
+    keys: list[KeyReport]
+    fall_times_s: list[float]
+    pushes: list[Push]
+    wall_time_s: float
+    control_steps: int
+    max_penetration_m: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def fell(self) -> bool:
+        return bool(self.fall_times_s)
+
+    def to_dict(self) -> dict:
+        return {
+            "controller": self.controller, "seed": self.seed, "fell": self.fell,
+            "fall_times_s": self.fall_times_s, "wall_time_s": self.wall_time_s,
+            "control_steps": self.control_steps, "max_penetration_m": self.max_penetration_m,
+            "keys": [vars(k) for k in self.keys], "pushes": [vars(p) for p in self.pushes],
+            "mean_key_mpjpe_m": float(np.mean([k.mpjpe_m for k in self.keys[1:]] or [0.0])),
+            **self.extra,
+        }
+
+
+@dataclass
+class InbetweenResult:
+    clip: CanonicalClip  # dense, on the keys' skeleton, at the requested frame rate
+    report: InbetweenReport
+    sim_clip: CanonicalClip  # at the control rate, on the humanoid's skeleton
+
+
+def _start_state(sim: BatchSim, keys: Keyframes) -> tuple[np.ndarray, np.ndarray]:
+    """qpos at the first key and qvel from the first key interval's interpolation."""
+    dt = 1.0 / CONTROL_HZ
+    root, rot = keys.interpolate(np.array([keys.times_s[0], keys.times_s[0] + dt]))
+    qpos, qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
+    return qpos[0], qvel[0]
+
+
+def run_inbetween(keys: Keyframes, controller: Controller | None = None,
+                  humanoid: HumanoidModel | None = None, pushes: list[Push] | None = None,
+                  random_push_seed: int | None = None, seed: int = 0, out_fps: float = 30.0,
+                  min_hips_fraction: float = 0.45) -> Iterator[float | InbetweenResult]:
+    """Yield progress in [0, 1] after each control step, then the result."""
+    t_start = time.perf_counter()
+    controller = controller or KeyTracker()
+    humanoid = humanoid or build_humanoid(keys.skeleton)
+    ratio = humanoid.skeleton.offsets_m[0, 2] / keys.skeleton.offsets_m[0, 2]
+    sim_keys = Keyframes(keys.times_s - keys.times_s[0], keys.root_pos_m * ratio,
+                         keys.local_quat_wxyz, humanoid.skeleton)
+    schedule = list(pushes or [])
+    if random_push_seed is not None:
+        schedule += random_pushes(random_push_seed + seed, sim_keys.duration_s)
+    sim = BatchSim(humanoid, 1, control_hz=CONTROL_HZ, threads=1)
+    try:
+        sim.pushes[0] = schedule
+        for p in schedule:
+            if p.body not in sim.body_id:
+                raise ValueError(f"push on unknown body {p.body!r}; bodies: "
+                                 f"{', '.join(sim.body_id)}")
+        qpos0, qvel0 = _start_state(sim, sim_keys)
+        sim.reset(0, qpos0, qvel0)
+        steps = int(round(sim_keys.duration_s * CONTROL_HZ))
+        qpos_log = np.empty((steps + 1, sim.model.nq))
+        qpos_log[0] = sim.datas[0].qpos
+        rest_hips = humanoid.skeleton.offsets_m[0, 2]
+        falls: list[float] = []
+        max_pen = 0.0
+        t_next = (np.arange(steps) + 1.0) / CONTROL_HZ
+        _, base_rot = sim_keys.interpolate(t_next)
+        base_ctrl_all = sim.actuators.ctrl_from_pose(base_rot)  # [steps, nu]
+        cur_all, nxt_all, tta_all = sim_keys.window(t_next - 1.0 / CONTROL_HZ)
+        needs_obs = getattr(controller, "observation", None) is not None
+        obs = np.zeros((1, 0), dtype=np.float32)
+        for s in range(steps):
+            base_ctrl = base_ctrl_all[s:s + 1]
+            if needs_obs:
+                feats = features_from_datas(sim.model, sim.datas, sim.layout, sim.body_ids)
+                cur, nxt = cur_all[s:s + 1], nxt_all[s:s + 1]
+                obs = build_observation(feats, sim_keys.root_pos_m[cur],
+                                        sim_keys.local_quat_wxyz[cur], sim_keys.root_pos_m[nxt],
+                                        sim_keys.local_quat_wxyz[nxt], tta_all[s:s + 1])
+            sim.step(controller.act(obs, base_ctrl))
+            d = sim.datas[0]
+            if d.ncon:
+                max_pen = max(max_pen, float(-np.min(d.contact.dist[:d.ncon])))
+            fallen = bool(sim.fallen(min_hips_fraction * rest_hips, 0.5 * rest_hips)[0])
+            if fallen and not falls:
+                falls.append(round((s + 1) / CONTROL_HZ, 4))
+            qpos_log[s + 1] = d.qpos
+            yield (s + 1) / steps
+    finally:
+        sim.close()
+    root, rot = qpos_to_pose(sim.layout, qpos_log)
+    sim_clip = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "simulated")
+    report = _report(sim_keys, sim_clip, controller.name, seed, falls, schedule,
+                     time.perf_counter() - t_start, steps, max_pen)
+    out = CanonicalClip(root / ratio, rot, float(CONTROL_HZ),
+                        keys.skeleton, "inbetween").resampled(out_fps)
+    yield InbetweenResult(out, report, sim_clip)
+
+
+def _report(keys: Keyframes, sim_clip: CanonicalClip, name: str, seed: int, falls: list[float],
+            pushes: list[Push], wall_s: float, steps: int, max_pen: float) -> InbetweenReport:
+    frames = np.clip(np.round(keys.times_s * sim_clip.fps).astype(int), 0, sim_clip.num_frames - 1)
+    sim_rot, sim_pos = forward_kinematics(sim_clip.skeleton, sim_clip.root_pos_m[frames],
+                                          sim_clip.local_quat_wxyz[frames])
+    key_rot, key_pos = forward_kinematics(keys.skeleton, keys.root_pos_m, keys.local_quat_wxyz)
+    mpjpe = np.linalg.norm(sim_pos - key_pos, axis=-1).mean(axis=-1)
+    root_err = np.linalg.norm(sim_pos[:, 0] - key_pos[:, 0], axis=-1)
+    head = np.degrees(np.abs(wrap_angle(heading_angle(sim_rot[:, 0]) - heading_angle(key_rot[:, 0]))))
+    reports = [KeyReport(float(t), float(m), float(r), float(h))
+               for t, m, r, h in zip(keys.times_s, mpjpe, root_err, head)]
+    return InbetweenReport(name, seed, reports, falls, pushes, wall_s, steps, max(max_pen, 0.0))
+
+
+def inbetween(keys: Keyframes, progress: Callable[[float], None] | None = None,
+              cancel: Callable[[], bool] | None = None, **kwargs) -> InbetweenResult:
+    """Run the engine to the end; ``cancel()`` returning True stops it with :class:`Cancelled`."""
+    for item in run_inbetween(keys, **kwargs):
+        if isinstance(item, InbetweenResult):
+            return item
+        if progress is not None:
+            progress(item)
+        if cancel is not None and cancel():
+            raise Cancelled("in-between cancelled; nothing was written")
+    raise RuntimeError("engine ended without a result")  # unreachable: the generator yields one

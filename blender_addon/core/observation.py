@@ -1,0 +1,105 @@
+"""The policy's observation: one batched builder for training, evaluation and the add-on.
+
+``s = (s_key, s_sim)`` as in the paper: the current and next keyframe poses, the next key's
+facing frame relative to the current key's, the time to arrival with its sinusoidal embedding,
+and the simulated body state in the character's facing frame with its facing offset from the
+current and next key. The layout (names and sizes) goes into the policy contract.
+No bpy, mujoco or torch here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .features import Features
+from .rotations import (
+    heading_angle, matrix_from_quat, quat_conj, quat_from_yaw, quat_mul, quat_rotate, wrap_angle,
+)  # fmt: skip
+from .skeleton import NUM_JOINTS
+
+TTA_EMBED_DIM = 16
+TTA_EMBED_BASE = 10000.0  # Harvey et al. 2020: positional embedding of the frames to arrival
+KEY_POSE_DIM = NUM_JOINTS * 6 + 1
+OBS_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("key_current_pose", KEY_POSE_DIM),
+    ("key_next_pose", KEY_POSE_DIM),
+    ("key_next_offset", 4),
+    ("time_to_arrival_s", 1),
+    ("time_to_arrival_embedding", TTA_EMBED_DIM),
+    ("sim_body_state", NUM_JOINTS * 15),
+    ("sim_offset_from_key_current", 4),
+    ("sim_offset_from_key_next", 4),
+)
+OBS_DIM = sum(n for _, n in OBS_LAYOUT)
+OBS_VERSION = 1
+
+
+def _rot6d(q_wxyz: np.ndarray) -> np.ndarray:
+    """First two columns of the rotation matrix, flattened: [..., 6]."""
+    m = matrix_from_quat(q_wxyz)
+    return np.concatenate([m[..., :, 0], m[..., :, 1]], axis=-1)
+
+
+def key_pose_features(root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray) -> np.ndarray:
+    """A key's pose without its place and heading: [N, KEY_POSE_DIM]. The hips rotation is
+    taken relative to the key's own facing frame; the root height is kept."""
+    yaw = heading_angle(local_quat_wxyz[:, 0])
+    local = local_quat_wxyz.copy()
+    local[:, 0] = quat_mul(quat_from_yaw(-yaw), local_quat_wxyz[:, 0])
+    return np.concatenate([_rot6d(local).reshape(len(local), -1), root_pos_m[:, 2:3]], axis=-1)
+
+
+def frame_offset(from_pos_m: np.ndarray, from_yaw: np.ndarray, to_pos_m: np.ndarray,
+                 to_yaw: np.ndarray) -> np.ndarray:
+    """Facing frame ``to`` relative to facing frame ``from``: (dx, dy, cos dyaw, sin dyaw)."""
+    d = (to_pos_m - from_pos_m) * np.array([1.0, 1.0, 0.0])
+    local = quat_rotate(quat_from_yaw(-from_yaw), d)
+    dyaw = wrap_angle(to_yaw - from_yaw)
+    return np.stack([local[:, 0], local[:, 1], np.cos(dyaw), np.sin(dyaw)], axis=-1)
+
+
+def tta_embedding(tta_s: np.ndarray, fps: float = 30.0) -> np.ndarray:
+    frames = np.asarray(tta_s)[:, None] * fps
+    i = np.arange(TTA_EMBED_DIM // 2)
+    freq = 1.0 / TTA_EMBED_BASE ** (2 * i / TTA_EMBED_DIM)
+    return np.concatenate([np.sin(frames * freq), np.cos(frames * freq)], axis=-1)
+
+
+def sim_body_state(sim: Features) -> np.ndarray:
+    """Bodies in the character's facing frame: position from the root's ground point,
+    orientation (6D), linear and angular velocity: [N, J*15]."""
+    yaw = sim.facing_yaw
+    inv = quat_from_yaw(-yaw)[:, None]
+    ground = sim.body_pos_m[:, :1] * np.array([1.0, 1.0, 0.0])
+    pos = quat_rotate(inv, sim.body_pos_m - ground)
+    ori = _rot6d(quat_mul(inv, sim.body_quat_wxyz))
+    lin = quat_rotate(inv, sim.body_lin_vel)
+    ang = quat_rotate(inv, sim.body_ang_vel)
+    return np.concatenate([pos, ori, lin, ang], axis=-1).reshape(len(yaw), -1)
+
+
+def build_observation(sim: Features, key_cur_root_m: np.ndarray, key_cur_quat: np.ndarray,
+                      key_next_root_m: np.ndarray, key_next_quat: np.ndarray,
+                      tta_s: np.ndarray) -> np.ndarray:
+    """Shape [N, OBS_DIM] float32. Keys: roots [N, 3] and local rotations [N, J, 4]."""
+    cur_yaw = heading_angle(key_cur_quat[:, 0])
+    nxt_yaw = heading_angle(key_next_quat[:, 0])
+    sim_yaw = sim.facing_yaw
+    sim_root = sim.body_pos_m[:, 0]
+    parts = [
+        key_pose_features(key_cur_root_m, key_cur_quat),
+        key_pose_features(key_next_root_m, key_next_quat),
+        frame_offset(key_cur_root_m, cur_yaw, key_next_root_m, nxt_yaw),
+        np.asarray(tta_s)[:, None],
+        tta_embedding(tta_s),
+        sim_body_state(sim),
+        frame_offset(key_cur_root_m, cur_yaw, sim_root, sim_yaw),
+        frame_offset(key_next_root_m, nxt_yaw, sim_root, sim_yaw),
+    ]
+    obs = np.concatenate(parts, axis=-1).astype(np.float32)
+    assert obs.shape[1] == OBS_DIM  # internal invariant of OBS_LAYOUT, not user input
+    return obs
+
+
+def relative_to(q_parent: np.ndarray, q: np.ndarray) -> np.ndarray:
+    return quat_mul(quat_conj(q_parent), q)

@@ -1,0 +1,71 @@
+"""The ScaDiver multiplicative imitation reward (Won et al. 2020), batched.
+
+``r = exp(-40 e_pose) · exp(-1 e_vel) · exp(-5 e_ee) · exp(-2.5 e_root) · exp(-2.5 e_com)``,
+each error computed as in ScaDiver's released code (see the field notes). It lives in the core
+so training, evaluation and the add-on's bake report score motion the same way.
+No bpy, mujoco or torch here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .features import Features
+from .rotations import axis_angle_from_quat, quat_conj, quat_mul, wrap_angle
+from .skeleton import JOINT_NAMES
+
+# ScaDiver's joint weights; joints it leaves unnamed get 0.2, the wrists (welded here) 0.
+JOINT_WEIGHT: dict[str, float] = {
+    "Hips": 1.0, "UpperLeg_L": 0.5, "UpperLeg_R": 0.5, "LowerLeg_L": 0.3, "LowerLeg_R": 0.3,
+    "Foot_L": 0.2, "Foot_R": 0.2, "Spine": 0.4, "Chest": 0.3, "Hand_L": 0.0, "Hand_R": 0.0,
+}  # fmt: skip
+WEIGHTS = np.array([JOINT_WEIGHT.get(n, 0.2) for n in JOINT_NAMES])
+
+
+@dataclass(frozen=True)
+class RewardKernels:
+    pose: float = 40.0
+    velocity: float = 1.0
+    end_effector: float = 5.0
+    root: float = 2.5
+    com: float = 2.5
+
+
+@dataclass(frozen=True)
+class RewardTerms:
+    """Per-character errors and the total, Shape [N] each."""
+
+    pose: np.ndarray
+    velocity: np.ndarray
+    end_effector: np.ndarray
+    root: np.ndarray
+    com: np.ndarray
+    total: np.ndarray
+
+
+def imitation_reward(sim: Features, ref: Features, k: RewardKernels = RewardKernels()
+                     ) -> RewardTerms:
+    """Score simulated characters against the reference at the same instants (batched)."""
+    w = WEIGHTS / WEIGHTS.sum()
+    rot_err = axis_angle_from_quat(quat_mul(quat_conj(sim.local_quat_wxyz), ref.local_quat_wxyz))
+    e_pose = (np.sum(rot_err**2, axis=-1) * w).sum(axis=-1)
+    e_vel = (np.sum((sim.local_ang_vel - ref.local_ang_vel) ** 2, axis=-1) * w).sum(axis=-1)
+    e_ee = np.mean(np.sum((sim.end_effectors_facing_m() - ref.end_effectors_facing_m()) ** 2,
+                          axis=-1), axis=-1)
+    dp = np.sum((sim.body_pos_m[:, 0] - ref.body_pos_m[:, 0]) ** 2, axis=-1)
+    dth = np.sum(axis_angle_from_quat(quat_mul(quat_conj(sim.body_quat_wxyz[:, 0]),
+                                               ref.body_quat_wxyz[:, 0])) ** 2, axis=-1)
+    dv = np.sum((sim.body_lin_vel[:, 0] - ref.body_lin_vel[:, 0]) ** 2, axis=-1)
+    dw = np.sum((sim.body_ang_vel[:, 0] - ref.body_ang_vel[:, 0]) ** 2, axis=-1)
+    e_root = dp + 0.1 * dth + 0.01 * dv + 0.001 * dw
+    e_com = np.sum((sim.com_m - ref.com_m) ** 2, axis=-1) + 0.1 * np.sum(
+        (sim.com_vel - ref.com_vel) ** 2, axis=-1)
+    total = np.exp(-(k.pose * e_pose + k.velocity * e_vel + k.end_effector * e_ee
+                     + k.root * e_root + k.com * e_com))
+    return RewardTerms(e_pose, e_vel, e_ee, e_root, e_com, total)
+
+
+def heading_error_rad(sim_yaw: np.ndarray, ref_yaw: np.ndarray) -> np.ndarray:
+    return np.abs(wrap_angle(sim_yaw - ref_yaw))
