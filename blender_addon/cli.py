@@ -58,7 +58,7 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
         controller = OnnxPolicy(policy_path, expected_spec(humanoid))
     result = inbetween(keys, controller=controller, humanoid=humanoid, pushes=pushes,
                        random_push_seed=args.random_pushes, seed=args.seed,
-                       out_fps=loaded.motion.fps)
+                       out_fps=loaded.clip.fps)
     out = bvh_from_canonical(loaded, result.clip)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_bvh(out, args.out)

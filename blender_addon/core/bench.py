@@ -7,16 +7,14 @@ import time
 import numpy as np
 
 from .defaults import ASSETS, default_humanoid
-from .kinematics import pose_to_qpos
-from .rotations import quat_identity
+from .kinematics import pose_to_qpos, standing_pose
 from .sim import BatchSim
 
 DEMO_CLIP = ASSETS / "clips" / "dataset-2_walk_elderly_004.bvh"
 
 
 def _standing(sim: BatchSim) -> tuple[np.ndarray, np.ndarray]:
-    rot = quat_identity((1, 21))
-    root = sim.humanoid.skeleton.offsets_m[:1]
+    root, rot = standing_pose(sim.humanoid.skeleton)
     return pose_to_qpos(sim.layout, root, rot)[0], sim.actuators.ctrl_from_pose(rot)[0]
 
 
@@ -84,7 +82,7 @@ def run_bench(seconds: float = 2.0) -> dict:
         for threads in (1, 2):
             out[f"control_steps_per_s_{n}chars_{threads}threads"] = round(
                 control_rate(n, threads, seconds), 1)
-    out["speedup_64chars_2_vs_1_threads"] = round(
-        out["control_steps_per_s_64chars_2threads"] / out["control_steps_per_s_64chars_1threads"], 3)
+    one, two = (out[f"control_steps_per_s_64chars_{t}threads"] for t in (1, 2))
+    out["speedup_64chars_2_vs_1_threads"] = round(two / one, 3)
     out["seconds_to_inbetween_10s_clip_key_tracker"] = round(inbetween_10s_seconds(), 3)
     return out

@@ -56,10 +56,15 @@ class CanonicalClip:
         return replace(self, root_pos_m=root, local_quat_wxyz=rot, fps=float(fps))
 
     def on_skeleton(self, target: Skeleton) -> CanonicalClip:
-        """The same motion for a character of other proportions: rotations carry over, the
-        root path scales with the hips' height."""
-        ratio = target.offsets_m[0, 2] / self.skeleton.offsets_m[0, 2]
-        return replace(self, root_pos_m=self.root_pos_m * ratio, skeleton=target)
+        """The same motion for a character of other proportions: rotations carry over; the
+        root path scales with the leg length, its height measured above the planted ankle, so
+        the soles of both characters meet the floor at the same moments."""
+        src = self.skeleton
+        ratio = target.leg_length_m() / src.leg_length_m()
+        root = self.root_pos_m * ratio
+        above_ankle = self.root_pos_m[:, 2] - src.ankle_height_m()
+        root[:, 2] = target.ankle_height_m() + above_ankle * ratio
+        return replace(self, root_pos_m=root, skeleton=target)
 
 
 @dataclass(frozen=True)
@@ -94,6 +99,22 @@ def _reference_basis(preset: str, names: tuple[str, ...]) -> np.ndarray | None:
     return basis
 
 
+def _planted_foot(rm: RigMap, pos: np.ndarray, unit_scale_m: float) -> tuple[float, float]:
+    """Ankle height (m) and ankle-to-toe pitch below horizontal (rad) while a foot is planted:
+    the frames where an ankle is within 1 cm of its lowest (5th percentile) height."""
+    heights, pitches = [], []
+    for foot, toe in (("Foot_L", "Toes_L"), ("Foot_R", "Toes_R")):
+        a = quat_rotate(rm.axes_quat_wxyz, pos[:, rm.bone_index[JOINT_INDEX[foot]]]) * unit_scale_m
+        t = quat_rotate(rm.axes_quat_wxyz, pos[:, rm.bone_index[JOINT_INDEX[toe]]]) * unit_scale_m
+        low = np.percentile(a[:, 2], 5)
+        planted = a[:, 2] < low + 0.01
+        d = t[planted] - a[planted]
+        heights.append(low)
+        pitches.append(np.median(np.arctan2(-d[:, 2], np.linalg.norm(d[:, :2], axis=1))))
+    ankle_h = float(np.clip(np.mean(heights), 0.03, 0.2))
+    return ankle_h, float(np.clip(np.mean(pitches), 0.0, 1.2))
+
+
 def load_bvh_clip(path: str | Path, rig: str = "auto", up_axis: str | None = None,
                   unit_scale_m: float | None = None) -> LoadedBvh:
     """Read a BVH and map it onto the canonical skeleton (raises BvhError, RigMappingError)."""
@@ -103,15 +124,15 @@ def load_bvh_clip(path: str | Path, rig: str = "auto", up_axis: str | None = Non
     basis = _reference_basis(preset, src.names)
     rot, pos = motion.global_transforms()
     rm = build_rig_map(src, reference_basis_quat_wxyz=basis, preset=preset, bones=bones)
-    # the ankle's height when planted (5th percentile of the lower ankle) sets the hips' rest
-    # height, so the humanoid's soles meet this clip's floor
-    feet = [rm.bone_index[JOINT_INDEX[n]] for n in ("Foot_L", "Foot_R")]
-    ankle_z = quat_rotate(rm.axes_quat_wxyz, pos[:, feet])[..., 2] * src.unit_scale_m
-    ankle_h = float(np.clip(np.percentile(ankle_z.min(axis=1), 5), 0.03, 0.2))
+    ankle_h, pitch = _planted_foot(rm, pos, src.unit_scale_m)
     rm = build_rig_map(src, reference_basis_quat_wxyz=basis, ankle_height_m=ankle_h,
                        preset=preset, bones=bones)
+    rm = replace(rm, skeleton=replace(rm.skeleton, foot_pitch_rad=pitch))
     root, local = to_canonical(rm, rot, pos)
-    clip = CanonicalClip(root, local, motion.fps, rm.skeleton, Path(path).stem)
+    fps = motion.fps
+    if abs(fps - round(fps)) < 1e-3 * fps:  # "Frame Time: 0.0333333" means 30 fps
+        fps = float(round(fps))
+    clip = CanonicalClip(root, local, fps, rm.skeleton, Path(path).stem)
     hips = rm.bone_index[0]
     carrier = hips if any("position" in c for c in motion.joints[hips].channels) else 0
     return LoadedBvh(motion, src, rm, clip, carrier)
@@ -119,7 +140,7 @@ def load_bvh_clip(path: str | Path, rig: str = "auto", up_axis: str | None = Non
 
 def bvh_from_canonical(loaded: LoadedBvh, clip: CanonicalClip) -> BvhMotion:
     """Write a canonical motion back with the input's skeleton, units, axes and frame rate."""
-    clip = clip.on_skeleton(loaded.clip.skeleton).resampled(loaded.motion.fps)
+    clip = clip.on_skeleton(loaded.clip.skeleton).resampled(loaded.clip.fps)
     keep = loaded.motion.local_rotations_quat_wxyz()[:1]
     basis, hips_pos = from_canonical(loaded.rig_map, loaded.source, clip.root_pos_m,
                                      clip.local_quat_wxyz, keep)
@@ -131,5 +152,5 @@ def bvh_from_canonical(loaded: LoadedBvh, clip: CanonicalClip) -> BvhMotion:
     if parent >= 0:
         _, pos0 = loaded.motion.global_transforms()
         trans = hips_pos - pos0[0, parent]
-    return loaded.motion.with_local_rotations(basis, trans, 1.0 / loaded.motion.fps,
+    return loaded.motion.with_local_rotations(basis, trans, loaded.motion.frame_time_s,
                                               translation_joint=carrier)

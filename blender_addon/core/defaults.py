@@ -27,14 +27,16 @@ CONTROL_HZ = 30
 
 def save_skeleton(skeleton: Skeleton, path: Path) -> None:
     path.write_text(json.dumps({"offsets_m": np.round(skeleton.offsets_m, 6).tolist(),
-                                "end_offsets_m": np.round(skeleton.end_offsets_m, 6).tolist()},
+                                "end_offsets_m": np.round(skeleton.end_offsets_m, 6).tolist(),
+                                "foot_pitch_rad": round(float(skeleton.foot_pitch_rad), 6)},
                                indent=1))
 
 
 @lru_cache(maxsize=1)
 def default_skeleton() -> Skeleton:
     raw = json.loads(DEFAULT_SKELETON_FILE.read_text())
-    return Skeleton(np.array(raw["offsets_m"]), np.array(raw["end_offsets_m"]))
+    return Skeleton(np.array(raw["offsets_m"]), np.array(raw["end_offsets_m"]),
+                    float(raw["foot_pitch_rad"]))
 
 
 @lru_cache(maxsize=4)

@@ -88,8 +88,9 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
     t_start = time.perf_counter()
     controller = controller or KeyTracker()
     humanoid = humanoid or build_humanoid(keys.skeleton)
-    ratio = humanoid.skeleton.offsets_m[0, 2] / keys.skeleton.offsets_m[0, 2]
-    sim_keys = Keyframes(keys.times_s - keys.times_s[0], keys.root_pos_m * ratio,
+    key_clip = CanonicalClip(keys.root_pos_m, keys.local_quat_wxyz, 1.0, keys.skeleton)
+    sim_keys = Keyframes(keys.times_s - keys.times_s[0],
+                         key_clip.on_skeleton(humanoid.skeleton).root_pos_m,
                          keys.local_quat_wxyz, humanoid.skeleton)
     schedule = list(pushes or [])
     if random_push_seed is not None:
@@ -138,8 +139,8 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
     sim_clip = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "simulated")
     report = _report(sim_keys, sim_clip, controller.name, seed, falls, schedule,
                      time.perf_counter() - t_start, steps, max_pen)
-    out = CanonicalClip(root / ratio, rot, float(CONTROL_HZ),
-                        keys.skeleton, "inbetween").resampled(out_fps)
+    out = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "inbetween")
+    out = out.on_skeleton(keys.skeleton).resampled(out_fps)
     yield InbetweenResult(out, report, sim_clip)
 
 
@@ -151,7 +152,8 @@ def _report(keys: Keyframes, sim_clip: CanonicalClip, name: str, seed: int, fall
     key_rot, key_pos = forward_kinematics(keys.skeleton, keys.root_pos_m, keys.local_quat_wxyz)
     mpjpe = np.linalg.norm(sim_pos - key_pos, axis=-1).mean(axis=-1)
     root_err = np.linalg.norm(sim_pos[:, 0] - key_pos[:, 0], axis=-1)
-    head = np.degrees(np.abs(wrap_angle(heading_angle(sim_rot[:, 0]) - heading_angle(key_rot[:, 0]))))
+    yaw_err = wrap_angle(heading_angle(sim_rot[:, 0]) - heading_angle(key_rot[:, 0]))
+    head = np.degrees(np.abs(yaw_err))
     reports = [KeyReport(float(t), float(m), float(r), float(h))
                for t, m, r, h in zip(keys.times_s, mpjpe, root_err, head)]
     return InbetweenReport(name, seed, reports, falls, pushes, wall_s, steps, max(max_pen, 0.0))

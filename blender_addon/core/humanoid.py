@@ -114,24 +114,39 @@ def _joint_kind(name: str) -> str:
     return "hinge" if name in HINGE_AXES else "ball"
 
 
+def _sole_box(name: str, skel: Skeleton, height: float, mass: float, ankle_h: float,
+              cls: str) -> str:
+    """A foot or toe box whose sole is flat on the floor when the foot stands at the skeleton's
+    foot pitch: built in world axes of that standing pose, then expressed in the body frame."""
+    pitch = skel.foot_pitch_rad
+    side = name[-2:]
+    foot_len = float(np.linalg.norm(skel.offsets_m[JOINT_INDEX["Toes" + side]]))
+    half_w = 0.045 * height / 1.7
+    if name.startswith("Foot"):
+        heel = 0.06 * height / 1.7
+        front = foot_len * np.cos(pitch)
+        half = np.array([(front + heel) / 2, half_w, ankle_h / 2])
+        centre_w = np.array([(front - heel) / 2, 0.0, -ankle_h / 2])
+    else:
+        toe_len = max(float(np.linalg.norm(skel.end_offsets_m[JOINT_INDEX[name]])), 0.03)
+        toe_h = max(ankle_h - foot_len * np.sin(pitch), 0.01)  # toe joint above the floor
+        half = np.array([toe_len / 2, half_w, toe_h / 2])
+        centre_w = np.array([toe_len / 2, 0.0, -toe_h / 2])
+    # standing, the body frame is pitched by R_y(pitch); undo it for the box
+    c, s_ = np.cos(pitch), np.sin(pitch)
+    centre = np.array([c * centre_w[0] - s_ * centre_w[2], centre_w[1],
+                       s_ * centre_w[0] + c * centre_w[2]])
+    quat = np.array([np.cos(-pitch / 2), 0.0, np.sin(-pitch / 2), 0.0])
+    return (f'<geom name="{name}" type="box" size="{_f(half)}" pos="{_f(centre)}" '
+            f'quat="{_f(quat)}" mass="{mass:.4g}" {cls}/>')
+
+
 def _geoms(name: str, skel: Skeleton, height: float, mass: float, ankle_h: float) -> list[str]:
     k = JOINT_INDEX[name]
     out = []
     cls = 'class="foot"' if name in FOOT_GEOMS else 'class="body"'
-    if name.startswith("Foot"):
-        toe = skel.offsets_m[JOINT_INDEX["Toes" + name[-2:]]]
-        heel = -0.06 * height / 1.7
-        half = np.array([(toe[0] - heel) / 2, 0.045 * height / 1.7, ankle_h / 2])
-        centre = np.array([(toe[0] + heel) / 2, toe[1] / 2, -ankle_h / 2])
-        return [f'<geom name="{name}" type="box" size="{_f(half)}" pos="{_f(centre)}" '
-                f'mass="{mass:.4g}" {cls}/>']
-    if name.startswith("Toes"):
-        length = max(np.linalg.norm(skel.end_offsets_m[k]), 0.03)
-        sole = ankle_h + skel.offsets_m[k][2]  # toe joint height above the sole
-        half = np.array([length / 2, 0.045 * height / 1.7, max(sole, 0.01) / 2])
-        centre = np.array([length / 2, 0.0, -sole / 2])
-        return [f'<geom name="{name}" type="box" size="{_f(half)}" pos="{_f(centre)}" '
-                f'mass="{mass:.4g}" {cls}/>']
+    if name.startswith(("Foot", "Toes")):
+        return [_sole_box(name, skel, height, mass, ankle_h, cls)]
     radius = RADIUS_FRACTION[name] * height
     child = MAIN_CHILD[name]
     end = skel.offsets_m[JOINT_INDEX[child]] if child else skel.end_offsets_m[k]
@@ -159,8 +174,7 @@ def build_humanoid(skeleton: Skeleton, config: HumanoidConfig = HumanoidConfig()
     """Generate the MJCF humanoid of ``skeleton`` (its own bone lengths and height)."""
     height = skeleton.height_m()
     mass = config.mass_kg or float(np.clip(22.0 * height**2, 55.0, 80.0))
-    leg = -sum(skeleton.offsets_m[JOINT_INDEX[n], 2] for n in ("UpperLeg_L", "LowerLeg_L", "Foot_L"))
-    ankle_h = float(skeleton.offsets_m[0, 2] - leg)
+    ankle_h = skeleton.ankle_height_m()
     kinds = {n: _joint_kind(n) for n in JOINT_NAMES}
     children: dict[int, list[int]] = {i: [] for i in range(len(JOINT_NAMES))}
     for i, p in enumerate(PARENTS):
@@ -210,8 +224,10 @@ def build_humanoid(skeleton: Skeleton, config: HumanoidConfig = HumanoidConfig()
         "<default>",
         f'  <joint armature="{config.armature}" damping="0.5" limited="true"/>',
         f'  <geom friction="{config.friction} 0.02 0.01" condim="3" solref="0.015 1"/>',
-        '  <default class="body"><geom contype="0" conaffinity="1" rgba="0.8 0.6 0.4 1"/></default>',
-        '  <default class="foot"><geom contype="0" conaffinity="1" rgba="0.3 0.3 0.8 1"/></default>',
+        '  <default class="body"><geom contype="0" conaffinity="1" rgba="0.8 0.6 0.4 1"/>'
+        "</default>",
+        '  <default class="foot"><geom contype="0" conaffinity="1" rgba="0.3 0.3 0.8 1"/>'
+        "</default>",
         "</default>",
         "<worldbody>",
         '  <geom name="floor" type="plane" size="0 0 1" contype="1" conaffinity="0" '

@@ -83,7 +83,8 @@ def keys_every(clip: CanonicalClip, interval_s: float = 1.0) -> Keyframes:
     if not np.isfinite(interval_s) or interval_s <= 0:
         raise KeyframeError(f"key interval must be a positive number of seconds, got {interval_s}")
     step = interval_s * clip.fps
-    frames = np.unique(np.round(np.arange(0.0, clip.num_frames - 1 + 1e-6, step)).astype(int))
+    count = int(np.floor((clip.num_frames - 1) / step + 1e-3)) + 1
+    frames = np.unique(np.round(np.arange(count) * step).astype(int))
     return keys_at_frames(clip, frames)
 
 

@@ -106,3 +106,13 @@ def forward_kinematics(skeleton: Skeleton, root_pos_m: np.ndarray, local_quat_wx
             rot[:, k] = quat_mul(rot[:, p], local_quat_wxyz[:, k])
             pos[:, k] = pos[:, p] + quat_rotate(rot[:, p], skeleton.offsets_m[k])
     return rot, pos
+
+
+def standing_pose(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """A neutral standing pose [1, 3], [1, J, 4]: T-pose arms, feet pitched flat on the floor."""
+    local = np.zeros((1, NUM_JOINTS, 4))
+    local[..., 0] = 1.0
+    half = 0.5 * skeleton.foot_pitch_rad
+    for name in ("Foot_L", "Foot_R"):
+        local[0, JOINT_INDEX[name]] = (np.cos(half), 0.0, np.sin(half), 0.0)
+    return skeleton.offsets_m[:1].copy(), local

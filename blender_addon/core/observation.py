@@ -13,7 +13,13 @@ import numpy as np
 
 from .features import Features
 from .rotations import (
-    heading_angle, matrix_from_quat, quat_conj, quat_from_yaw, quat_mul, quat_rotate, wrap_angle,
+    heading_angle,
+    matrix_from_quat,
+    quat_conj,
+    quat_from_yaw,
+    quat_mul,
+    quat_rotate,
+    wrap_angle,
 )  # fmt: skip
 from .skeleton import NUM_JOINTS
 

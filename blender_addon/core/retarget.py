@@ -17,11 +17,23 @@ import numpy as np
 
 from .rig_names import RigMappingError, resolve_mapping
 from .rotations import (
-    matrix_from_quat, quat_between, quat_conj, quat_from_matrix, quat_identity, quat_mul,
-    quat_normalize, quat_rotate,
+    matrix_from_quat,
+    quat_between,
+    quat_conj,
+    quat_from_matrix,
+    quat_identity,
+    quat_mul,
+    quat_normalize,
+    quat_rotate,
 )  # fmt: skip
 from .skeleton import (
-    JOINT_INDEX, JOINT_NAMES, MAIN_CHILD, NUM_JOINTS, PARENTS, TPOSE_DIRECTION, Skeleton,
+    JOINT_INDEX,
+    JOINT_NAMES,
+    MAIN_CHILD,
+    NUM_JOINTS,
+    PARENTS,
+    TPOSE_DIRECTION,
+    Skeleton,
 )  # fmt: skip
 
 _AXIS_VEC = {"X": np.eye(3)[0], "Y": np.eye(3)[1], "Z": np.eye(3)[2]}

@@ -196,9 +196,12 @@ def quat_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return quat_normalize(np.concatenate([w, axis], axis=-1))
 
 
-def heading_angle(q_wxyz: np.ndarray, forward: np.ndarray = np.array([1.0, 0.0, 0.0])) -> np.ndarray:
-    """Yaw (radians, about +Z) of the rotated forward axis projected on the ground plane."""
-    f = quat_rotate(q_wxyz, np.broadcast_to(forward, np.shape(q_wxyz)[:-1] + (3,)))
+_FORWARD = np.array([1.0, 0.0, 0.0])
+
+
+def heading_angle(q_wxyz: np.ndarray) -> np.ndarray:
+    """Yaw (radians, about +Z) of the rotated forward axis (+X) projected on the ground."""
+    f = quat_rotate(q_wxyz, np.broadcast_to(_FORWARD, np.shape(q_wxyz)[:-1] + (3,)))
     return np.arctan2(f[..., 1], f[..., 0])
 
 

@@ -73,6 +73,9 @@ class Skeleton:
 
     offsets_m: np.ndarray
     end_offsets_m: np.ndarray
+    foot_pitch_rad: float = 0.0
+    """How far the ankle-to-toe bone points below horizontal when the foot stands flat (the
+    T-pose draws it horizontal); the humanoid's soles are built flat for that pitch."""
 
     def rest_positions_m(self) -> np.ndarray:
         """Shape [J, 3]: global joint positions in the T-pose (frames are world-aligned)."""
@@ -89,5 +92,14 @@ class Skeleton:
         ]
         return float(top)
 
+    def leg_length_m(self) -> float:
+        """Hip joint to ankle in the T-pose (legs straight down)."""
+        idx = [JOINT_INDEX[n] for n in ("UpperLeg_L", "LowerLeg_L", "Foot_L")]
+        return float(-self.offsets_m[idx, 2].sum())
+
+    def ankle_height_m(self) -> float:
+        """Height of the ankle above the floor in the T-pose (the sole's depth)."""
+        return float(self.offsets_m[0, 2] - self.leg_length_m())
+
     def scaled(self, factor: float) -> Skeleton:
-        return Skeleton(self.offsets_m * factor, self.end_offsets_m * factor)
+        return Skeleton(self.offsets_m * factor, self.end_offsets_m * factor, self.foot_pitch_rad)

@@ -1,0 +1,114 @@
+"""``python -m blender_addon``: in-between a real clip, Blender reads the result, clear errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from conftest import BANDAI_10S, BANDAI_WALK, CMU_CGSPEED
+
+from blender_addon.cli import main
+from blender_addon.core.bvh import read_bvh
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _blender_import(path: Path, tmp_path: Path) -> dict:
+    """Import a BVH with Blender's own importer (the bpy module) in a fresh process."""
+    script = textwrap.dedent(f"""
+        import json, bpy
+        bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+        bpy.ops.import_anim.bvh(filepath={str(path)!r}, update_scene_fps=True,
+                                update_scene_duration=True)
+        obj = bpy.context.active_object
+        scene = bpy.context.scene
+        action = obj.animation_data.action
+        if hasattr(action, "fcurves"):  # Blender 4.2 / 4.3
+            curves = action.fcurves
+        else:  # 4.4+: slotted actions
+            from bpy_extras import anim_utils
+            curves = anim_utils.action_get_channelbag_for_slot(
+                action, obj.animation_data.action_slot).fcurves
+        print(json.dumps({{"type": obj.type, "bones": len(obj.data.bones),
+                           "keys": min(len(fc.keyframe_points) for fc in curves),
+                           "fps": scene.render.fps / scene.render.fps_base}}))
+    """)
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "blender-user"))
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         env=env, timeout=300, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_inbetweens_a_ten_second_clip_that_blender_imports(tmp_path, capsys):
+    out, report = tmp_path / "out.bvh", tmp_path / "report.json"
+    assert main(["inbetween", str(BANDAI_10S), "--out", str(out), "--report", str(report),
+                 "--policy", "none"]) == 0
+    source, result = read_bvh(BANDAI_10S), read_bvh(out)
+    last_key = (source.num_frames - 1) // 30 * 30
+    assert result.num_frames == last_key + 1
+    assert result.joint_names == source.joint_names
+    assert result.frame_time_s == pytest.approx(source.frame_time_s)
+    rep = json.loads(report.read_text())
+    assert rep["fell"] is True and rep["fall_times_s"]  # the key tracker cannot balance
+    assert len(rep["keys"]) == last_key // 30 + 1
+    assert "falls: " in capsys.readouterr().out
+    imported = _blender_import(out, tmp_path)
+    assert imported["type"] == "ARMATURE" and imported["bones"] == len(source.joints)
+    assert imported["keys"] == result.num_frames
+    assert imported["fps"] == pytest.approx(30.0, abs=0.01)
+
+
+def test_keeps_the_inputs_frame_rate_and_skeleton_for_a_cmu_clip(tmp_path):
+    out = tmp_path / "cmu.bvh"
+    assert main(["inbetween", str(CMU_CGSPEED), "--out", str(out), "--interval", "2",
+                 "--policy", "none"]) == 0
+    src, res = read_bvh(CMU_CGSPEED), read_bvh(out)
+    assert res.frame_time_s == pytest.approx(src.frame_time_s)
+    assert res.joint_names == src.joint_names
+    assert res.num_frames == (src.num_frames - 1) // 240 * 240 + 1
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda p: None, "No such file"),
+    (lambda p: p.write_text("HIERARCHY\nROOT Hips\n{\n"), "bad.bvh:"),
+    (lambda p: p.write_text(BANDAI_WALK.read_text().replace("Foot_L", "Paw_L")
+                            .replace("Foot_R", "Paw_R")), "Foot_L"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, make, needle):
+    bad = tmp_path / "bad.bvh"
+    make(bad)
+    assert main(["inbetween", str(bad), "--out", str(tmp_path / "o.bvh")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "\n" not in err
+    assert not (tmp_path / "o.bvh").exists()
+
+
+def test_bad_push_spec_and_bad_policy_exit_2(tmp_path, capsys):
+    assert main(["inbetween", str(BANDAI_WALK), "--out", str(tmp_path / "o.bvh"),
+                 "--push", "1.0:Chest:1,0:200"]) == 2
+    assert "3 components" in capsys.readouterr().err
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"not a model")
+    assert main(["inbetween", str(BANDAI_WALK), "--out", str(tmp_path / "o.bvh"),
+                 "--policy", str(junk)]) == 2
+    assert "junk.onnx" in capsys.readouterr().err
+    assert not (tmp_path / "o.bvh").exists()
+
+
+def test_help_runs_without_bpy_or_torch():
+    code = ("import sys, runpy\n"
+            "class Block:\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name.split('.')[0] in ('bpy', 'torch'):\n"
+            "            raise ImportError('blocked ' + name)\n"
+            "sys.meta_path.insert(0, Block())\n"
+            "sys.argv = ['blender_addon', 'inbetween', '--help']\n"
+            "runpy.run_module('blender_addon', run_name='__main__')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert "--random-pushes" in out.stdout

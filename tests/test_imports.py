@@ -1,0 +1,29 @@
+"""Every core module imports with bpy and torch blocked (the core must never need them)."""
+
+from __future__ import annotations
+
+import pkgutil
+import subprocess
+import sys
+from pathlib import Path
+
+import blender_addon.core as core
+
+ROOT = Path(__file__).resolve().parents[1]
+MODULES = sorted(m.name for m in pkgutil.iter_modules(core.__path__))
+
+
+def test_every_core_module_imports_with_bpy_and_torch_blocked():
+    assert len(MODULES) >= 15
+    code = ("import sys, importlib\n"
+            "class Block:\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name.split('.')[0] in ('bpy', 'torch', 'bpy_extras', 'mathutils'):\n"
+            "            raise ImportError('blocked ' + name)\n"
+            "sys.meta_path.insert(0, Block())\n"
+            f"for m in {MODULES!r}:\n"
+            "    importlib.import_module('blender_addon.core.' + m)\n"
+            "assert 'torch' not in sys.modules and 'bpy' not in sys.modules\n"
+            "print('ok', len(sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr

@@ -1,0 +1,122 @@
+"""Rig maps: presets and the automatic mapper, lossless round trips, qpos forward kinematics."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import BANDAI_WALK, CMU_CGSPEED, CMU_FBX
+
+from blender_addon.core.clip import bvh_from_canonical, load_bvh_clip
+from blender_addon.core.humanoid import build_humanoid
+from blender_addon.core.kinematics import QposLayout, pose_to_qpos
+from blender_addon.core.retarget import rotation_error_deg
+from blender_addon.core.rig_names import PRESETS, RigMappingError, auto_map, resolve_mapping
+from blender_addon.core.rotations import quat_rotate
+from blender_addon.core.skeleton import JOINT_NAMES
+
+
+@pytest.mark.parametrize("path, preset", [(BANDAI_WALK, "bandai"), (CMU_CGSPEED, "cmu_cgspeed"),
+                                          (CMU_FBX, "cmu_fbx")])
+def test_presets_are_detected_and_auto_mapper_agrees(path, preset):
+    loaded = load_bvh_clip(path)
+    assert loaded.rig_map.preset == preset
+    motion = loaded.motion
+    assert auto_map(motion.joint_names, list(motion.parents)) == PRESETS[preset]
+
+
+def test_auto_mapper_handles_mixamo_names_twist_bones_and_extra_spine():
+    names, parents = [], []
+
+    def add(name, parent):
+        names.append(name)
+        parents.append(names.index(parent) if parent else -1)
+
+    add("mixamorig:Hips", None)
+    for n, p in ([("Spine", "Hips"), ("Spine1", "Spine"), ("Spine2", "Spine1"),
+                                ("Neck", "Spine2"), ("Head", "Neck"), ("HeadTop_End", "Head")]):
+        add("mixamorig:" + n, "mixamorig:" + p)
+    for side in ("Left", "Right"):
+        chain = [("Shoulder", "Spine2"), ("Arm", "Shoulder"), ("ForeArm", "Arm"),
+                 ("ForeArmTwist", "ForeArm"), ("Hand", "ForeArmTwist"),
+                 ("HandIndex1", "Hand"), ("UpLeg", "Hips"), ("Leg", "UpLeg"), ("Foot", "Leg"),
+                 ("ToeBase", "Foot"), ("Toe_End", "ToeBase")]
+        for n, p in chain:
+            parent = "mixamorig:" + (p if p in ("Spine2", "Hips") else side + p)
+            add("mixamorig:" + side + n, parent)
+    mapping = auto_map(names, parents)
+    assert mapping["LowerArm_L"] == "mixamorig:LeftForeArm"  # twist bone skipped
+    assert mapping["Chest"] == "mixamorig:Spine2"  # Spine1 merged
+    assert mapping["Toes_R"] == "mixamorig:RightToeBase"
+    assert set(mapping) == set(JOINT_NAMES)
+
+
+def test_unmappable_rig_error_lists_the_missing_joints():
+    names = ["root", "body", "arm_L", "hand_L"]
+    with pytest.raises(RigMappingError) as err:
+        resolve_mapping(names, [-1, 0, 1, 2])
+    msg = str(err.value)
+    for joint in ("Foot_L", "Foot_R", "Hand_R", "Hips"):
+        assert joint in msg
+
+
+def test_unknown_preset_is_rejected_with_the_known_ones():
+    with pytest.raises(RigMappingError, match="mixamo"):
+        resolve_mapping(["Hips"], [-1], "no-such-rig")
+
+
+@pytest.mark.parametrize("path", [BANDAI_WALK, CMU_CGSPEED, CMU_FBX])
+def test_canonical_and_back_is_lossless_on_mapped_joints(path, tmp_path):
+    from blender_addon.core.bvh import read_bvh, write_bvh
+
+    loaded = load_bvh_clip(path)
+    out = tmp_path / "back.bvh"
+    write_bvh(bvh_from_canonical(loaded, loaded.clip), out)
+    rot_a, pos_a = loaded.motion.global_transforms()
+    rot_b, pos_b = read_bvh(out).global_transforms()
+    sel = list(loaded.rig_map.bone_index)
+    assert rotation_error_deg(rot_a[:, sel], rot_b[:, sel]).max() < 1e-3
+    hips = sel[0]
+    assert np.abs(pos_a[:, hips] - pos_b[:, hips]).max() < 1e-4  # file units, 6 decimals
+
+
+def test_bandai_qpos_forward_kinematics_reproduces_global_joint_positions(bandai_walk):
+    clip, rm = bandai_walk.clip, bandai_walk.rig_map
+    humanoid = build_humanoid(clip.skeleton)
+    model = humanoid.compile()
+    layout = QposLayout.of(humanoid, model)
+    qpos = pose_to_qpos(layout, clip.root_pos_m, clip.local_quat_wxyz)
+    data = mujoco.MjData(model)
+    body = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in JOINT_NAMES]
+    sim_pos = []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        sim_pos.append(data.xpos[body].copy())
+    _, pos = bandai_walk.motion.global_transforms()
+    ref = quat_rotate(rm.axes_quat_wxyz, pos[:, list(rm.bone_index)]) * rm.unit_scale_m
+    err = np.linalg.norm(np.array(sim_pos) - ref, axis=-1)
+    assert err.mean() < 0.01
+    assert err[:, 0].max() < 1e-6  # the root is placed exactly
+
+
+def test_cmu_clip_retargets_onto_the_default_humanoid_with_feet_on_the_floor(default_humanoid):
+    clip = load_bvh_clip(CMU_CGSPEED).clip.on_skeleton(default_humanoid.skeleton)
+    model = default_humanoid.compile()
+    layout = QposLayout.of(default_humanoid, model)
+    qpos = pose_to_qpos(layout, clip.root_pos_m, clip.local_quat_wxyz)
+    data = mujoco.MjData(model)
+    feet = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
+            for n in ("Foot_L", "Toes_L", "Foot_R", "Toes_R")]
+    lowest = []
+    for q in qpos[::4]:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        low = np.inf
+        for g in feet:  # lowest corner of each foot box
+            half = model.geom_size[g]
+            corners = np.array(np.meshgrid(*[[-1, 1]] * 3)).T.reshape(-1, 3) * half
+            world = data.geom_xpos[g] + corners @ data.geom_xmat[g].reshape(3, 3).T
+            low = min(low, world[:, 2].min())
+        lowest.append(low)
+    assert abs(min(lowest)) < 0.03

@@ -1,0 +1,73 @@
+"""The ScaDiver reward and the observation builder on real motion."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from blender_addon.core.features import reference_features
+from blender_addon.core.kinematics import QposLayout
+from blender_addon.core.observation import OBS_DIM, build_observation, tta_embedding
+from blender_addon.core.reward import imitation_reward
+from blender_addon.core.rotations import quat_from_axis_angle, quat_mul
+
+
+def _ref(bandai_walk, humanoid, local=None, root=None):
+    model = humanoid.compile()
+    layout = QposLayout.of(humanoid, model)
+    clip = bandai_walk.clip.on_skeleton(humanoid.skeleton)
+    return reference_features(model, layout, clip.root_pos_m if root is None else root,
+                              clip.local_quat_wxyz if local is None else local, clip.fps), clip
+
+
+def test_reference_scored_against_itself_is_perfect(bandai_walk, default_humanoid):
+    ref, _ = _ref(bandai_walk, default_humanoid)
+    r = imitation_reward(ref, ref).total
+    assert r.min() >= 0.99
+
+
+def test_offset_pose_scores_lower_and_more_offset_scores_lower_still(bandai_walk,
+                                                                     default_humanoid):
+    ref, clip = _ref(bandai_walk, default_humanoid)
+    scores = []
+    for angle in (0.1, 0.3):
+        local = clip.local_quat_wxyz.copy()
+        bend = quat_from_axis_angle(np.array([0.0, angle, 0.0]))
+        local[:, 13] = quat_mul(local[:, 13], bend)  # UpperLeg_L
+        local[:, 2] = quat_mul(local[:, 2], bend)  # Chest
+        off, _ = _ref(bandai_walk, default_humanoid, local=local)
+        scores.append(imitation_reward(off, ref).total.mean())
+    assert scores[0] < 0.99 and scores[1] < scores[0]
+
+
+def test_root_drift_lowers_the_reward(bandai_walk, default_humanoid):
+    ref, clip = _ref(bandai_walk, default_humanoid)
+    moved, _ = _ref(bandai_walk, default_humanoid, root=clip.root_pos_m + [0.3, 0.0, 0.0])
+    terms = imitation_reward(moved, ref)
+    assert terms.root.min() > 0.08 and terms.total.mean() < 0.9
+
+
+def test_observation_has_the_contract_size_and_is_heading_invariant(bandai_walk,
+                                                                    default_humanoid):
+    ref, clip = _ref(bandai_walk, default_humanoid)
+    idx = np.array([10, 40])
+    cur, nxt = np.array([0, 30]), np.array([30, 60])
+    obs = build_observation(ref.take(idx), clip.root_pos_m[cur], clip.local_quat_wxyz[cur],
+                            clip.root_pos_m[nxt], clip.local_quat_wxyz[nxt],
+                            np.array([0.67, 0.67]))
+    assert obs.shape == (2, OBS_DIM) and obs.dtype == np.float32 and np.all(np.isfinite(obs))
+    # turn and move the whole scene: the observation must not change
+    turn = quat_from_axis_angle(np.array([0.0, 0.0, 1.2]))
+    c, s = np.cos(1.2), np.sin(1.2)
+    rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    local = clip.local_quat_wxyz.copy()
+    local[:, 0] = quat_mul(turn, local[:, 0])
+    root = clip.root_pos_m @ rz.T + [2.0, -1.0, 0.0]
+    ref2, _ = _ref(bandai_walk, default_humanoid, local=local, root=root)
+    obs2 = build_observation(ref2.take(idx), root[cur], local[cur], root[nxt], local[nxt],
+                             np.array([0.67, 0.67]))
+    np.testing.assert_allclose(obs, obs2, atol=2e-3)
+
+
+def test_time_to_arrival_embedding_separates_nearby_times():
+    e = tta_embedding(np.array([0.0, 1 / 30, 0.5]))
+    assert np.linalg.norm(e[0] - e[1]) > 0.1 and np.linalg.norm(e[0] - e[2]) > 0.5

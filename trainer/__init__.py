@@ -1,0 +1,1 @@
+"""Trainer package (issue 3): PPO training of the in-betweening policy; needs torch."""
