@@ -153,7 +153,8 @@ def euler_from_quat(q_wxyz: np.ndarray, order: str) -> np.ndarray:
     a = np.arctan2(-sign * m[..., j, k], m[..., k, k])
     c = np.arctan2(-sign * m[..., i, j], m[..., i, i])
     # gimbal lock: the middle angle is ±90°, so only a ± c is defined; put it all in a
-    locked = np.abs(sign * m[..., i, k]) > 1.0 - 1e-9
+    # |cos b| from the other two entries of that row: exact where 1 - sin b loses digits
+    locked = np.hypot(m[..., i, i], m[..., i, j]) < 1e-9
     if np.any(locked):
         a_l = np.arctan2(sign * m[..., k, j], m[..., j, j])
         a = np.where(locked, a_l, a)

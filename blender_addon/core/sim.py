@@ -127,6 +127,8 @@ class BatchSim:
         self.body_id = {name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
                         for name in JOINT_NAMES}
         self.pushes: list[list[Push]] = [[] for _ in range(n)]
+        self._bad = np.zeros(n, dtype=bool)
+        self._bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
         self.body_ids = np.array([self.body_id[name] for name in JOINT_NAMES])
 
     def close(self) -> None:
@@ -179,6 +181,11 @@ class BatchSim:
                 # pushes act at control-step resolution (33 ms at 30 Hz)
                 self._apply_pushes(i, self.time_s[i])
             mj.mj_step(m, d, nstep)
+            self._bad[i] = self._diverged(d)
+
+    def _diverged(self, d) -> bool:
+        return bool(d.warning[self._bad_qacc].number > 0 or not np.isfinite(d.qpos).all()
+                    or not (np.abs(d.qvel) <= MAX_SPEED).all())
 
     def step(self, ctrl: np.ndarray) -> None:
         """One control step for every character; ``ctrl`` Shape [n, nu] (PD targets)."""
@@ -197,14 +204,14 @@ class BatchSim:
         self.check_blowup()
 
     def check_blowup(self) -> None:
-        bad_qacc = int(self._mj.mjtWarning.mjWARN_BADQACC)
-        for i, d in enumerate(self.datas):
-            speed = np.max(np.abs(d.qvel)) if d.qvel.size else 0.0
-            if (not np.all(np.isfinite(d.qpos)) or not np.isfinite(speed) or speed > MAX_SPEED
-                    or d.warning[bad_qacc].number > 0):
-                raise SimulationBlowUp(
-                    f"character {i}: the simulation blew up at t = {self.time_s[i]:.3f} s "
-                    f"(max joint speed {speed:.3g}); nothing was written")
+        """Raise for the first character whose state diverged in the last step (the workers
+        test each character right after stepping it, in parallel)."""
+        for i in np.nonzero(self._bad)[0]:
+            d = self.datas[i]
+            speed = float(np.max(np.abs(d.qvel)))
+            raise SimulationBlowUp(
+                f"character {i}: the simulation blew up at t = {self.time_s[i]:.3f} s "
+                f"(max joint speed {speed:.3g}); nothing was written")
 
     def fallen(self, min_hips_m: float, min_head_m: float) -> np.ndarray:
         """Shape [n] bool: a non-foot body touches the floor, or hips/head are too low."""
