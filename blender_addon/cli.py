@@ -10,6 +10,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .cli_args import PUSH_HELP, parse_push
 
 
@@ -31,7 +33,11 @@ def _parser() -> argparse.ArgumentParser:
     ib.add_argument("--seed", type=int, default=0)
     ib.add_argument("--rig", default="auto", help="auto or a preset: bandai, lafan1, "
                     "cmu_cgspeed, cmu_fbx, mixamo")
-    ib.add_argument("--report", type=Path, default=None, help="write a JSON report here")
+    ib.add_argument("--assist", type=float, default=0.0, metavar="A",
+                    help="pelvis assist from 0 (fully physical, the default) to 1: pulls the "
+                         "root towards the keys; its cost is in the report")
+    ib.add_argument("--report", type=Path, default=None, help="write a JSON report here "
+                    "(per-key errors, falls, assist cost, key feasibility)")
     bench = sub.add_parser("bench", help="print speed figures of the core")
     bench.add_argument("--json", action="store_true", help="print JSON")
     bench.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
@@ -58,11 +64,15 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
         controller = OnnxPolicy(policy_path, expected_spec(humanoid))
     result = inbetween(keys, controller=controller, humanoid=humanoid, pushes=pushes,
                        random_push_seed=args.random_pushes, seed=args.seed,
-                       out_fps=loaded.clip.fps)
+                       out_fps=loaded.clip.fps, assist=args.assist,
+                       key_frames=np.round(keys.times_s * loaded.clip.fps).astype(int))
     out = bvh_from_canonical(loaded, result.clip)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_bvh(out, args.out)
     rep = result.report
+    for item in rep.extra["feasibility"]:
+        if item["suggestion"]:
+            print(f"warning: {item['suggestion']}", file=sys.stderr)
     falls = ", ".join(f"{t:.2f} s" for t in rep.fall_times_s) or "none"
     print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.count} keys; "
           f"{rep.controller}; falls: {falls}; mean key error "

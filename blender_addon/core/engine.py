@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .assist import assist_wrench, feasibility
 from .clip import CanonicalClip
 from .controllers import Controller, KeyTracker
 from .defaults import CONTROL_HZ
@@ -83,8 +84,14 @@ def _start_state(sim: BatchSim, keys: Keyframes) -> tuple[np.ndarray, np.ndarray
 def run_inbetween(keys: Keyframes, controller: Controller | None = None,
                   humanoid: HumanoidModel | None = None, pushes: list[Push] | None = None,
                   random_push_seed: int | None = None, seed: int = 0, out_fps: float = 30.0,
-                  min_hips_fraction: float = 0.45) -> Iterator[float | InbetweenResult]:
-    """Yield progress in [0, 1] after each control step, then the result."""
+                  min_hips_fraction: float = 0.45, assist: float = 0.0,
+                  key_frames: np.ndarray | None = None) -> Iterator[float | InbetweenResult]:
+    """Yield progress in [0, 1] after each control step, then the result.
+
+    ``assist`` in [0, 1]: the pelvis assist (0: fully physical, identical to no assist).
+    ``key_frames``: the user's frame number of each key, for the feasibility suggestions."""
+    if not (np.isfinite(assist) and 0.0 <= assist <= 1.0):
+        raise ValueError(f"assist must be between 0 and 1, got {assist}")
     t_start = time.perf_counter()
     controller = controller or KeyTracker()
     humanoid = humanoid or build_humanoid(keys.skeleton)
@@ -110,6 +117,13 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
         rest_hips = humanoid.skeleton.offsets_m[0, 2]
         falls: list[float] = []
         max_pen = 0.0
+        mass = float(sim.model.body_subtreemass[sim.body_id["Hips"]])
+        assist_bw = np.zeros(steps)
+        if assist > 0.0:
+            t_now = np.arange(steps) / CONTROL_HZ
+            ref_root, ref_rot = sim_keys.interpolate(t_now)
+            ref_root_next, _ = sim_keys.interpolate(t_now + 1.0 / CONTROL_HZ)
+            ref_vel = (ref_root_next - ref_root) * CONTROL_HZ
         t_next = (np.arange(steps) + 1.0) / CONTROL_HZ
         _, base_rot = sim_keys.interpolate(t_next)
         base_ctrl_all = sim.actuators.ctrl_from_pose(base_rot)  # [steps, nu]
@@ -124,6 +138,17 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
                 obs = build_observation(feats, sim_keys.root_pos_m[cur],
                                         sim_keys.local_quat_wxyz[cur], sim_keys.root_pos_m[nxt],
                                         sim_keys.local_quat_wxyz[nxt], tta_all[s:s + 1])
+            if assist > 0.0:
+                d = sim.datas[0]
+                hips = sim.body_id["Hips"]
+                vel = np.zeros(6)
+                import mujoco
+
+                mujoco.mj_objectVelocity(sim.model, d, mujoco.mjtObj.mjOBJ_XBODY, hips, vel, 0)
+                sim.pelvis_wrench[0] = assist_wrench(
+                    assist, mass, d.xpos[hips], d.xquat[hips], vel[3:], vel[:3], ref_root[s],
+                    ref_rot[s, 0], ref_vel[s])
+                assist_bw[s] = np.linalg.norm(sim.pelvis_wrench[0, :3]) / (mass * 9.81)
             sim.step(controller.act(obs, base_ctrl))
             d = sim.datas[0]
             if d.ncon:
@@ -139,6 +164,18 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
     sim_clip = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "simulated")
     report = _report(sim_keys, sim_clip, controller.name, seed, falls, schedule,
                      time.perf_counter() - t_start, steps, max_pen)
+    frames = key_frames if key_frames is not None else np.round(keys.times_s * out_fps)
+    intervals = feasibility(np.asarray(frames), sim_keys.times_s, sim_keys.root_pos_m,
+                            np.array([k.mpjpe_m for k in report.keys]),
+                            np.array([k.root_error_m for k in report.keys]), assist_bw,
+                            CONTROL_HZ, humanoid.skeleton.offsets_m[0, 2])
+    report.extra.update({
+        "assist": assist,
+        "assist_mean_bw": float(assist_bw.mean()) if steps else 0.0,
+        "assist_peak_bw": float(assist_bw.max()) if steps else 0.0,
+        "feasibility": [vars(i) for i in intervals],
+        "infeasible_key_frames": [i.end_frame for i in intervals if i.suggestion],
+    })
     out = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "inbetween")
     out = out.on_skeleton(keys.skeleton).resampled(out_fps)
     yield InbetweenResult(out, report, sim_clip)

@@ -128,6 +128,7 @@ class BatchSim:
                         for name in JOINT_NAMES}
         self.pushes: list[list[Push]] = [[] for _ in range(n)]
         self._bad = np.zeros(n, dtype=bool)
+        self.pelvis_wrench = np.zeros((n, 6))  # world force, torque on Hips (the assist)
         self._bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
         self.body_ids = np.array([self.body_id[name] for name in JOINT_NAMES])
 
@@ -165,9 +166,10 @@ class BatchSim:
         return np.stack([d.xquat[ids] for d in self.datas])
 
     # -- stepping --------------------------------------------------------------------------
-    def _apply_pushes(self, i: int, t_s: float) -> None:
+    def _apply_external(self, i: int, t_s: float) -> None:
         d = self.datas[i]
         d.xfrc_applied[:] = 0.0
+        d.xfrc_applied[self.body_id["Hips"]] = self.pelvis_wrench[i]
         for p in self.pushes[i]:
             if p.active(t_s + 1e-9):
                 d.xfrc_applied[self.body_id[p.body], :3] += p.force_n()
@@ -177,9 +179,9 @@ class BatchSim:
         for i in idx:
             d = self.datas[i]
             d.ctrl[:] = ctrl[i]
-            if self.pushes[i]:
-                # pushes act at control-step resolution (33 ms at 30 Hz)
-                self._apply_pushes(i, self.time_s[i])
+            if self.pushes[i] or self._wrenched[i]:
+                # pushes and the assist act at control-step resolution (33 ms at 30 Hz)
+                self._apply_external(i, self.time_s[i])
             mj.mj_step(m, d, nstep)
             self._bad[i] = self._diverged(d)
 
@@ -190,6 +192,7 @@ class BatchSim:
     def step(self, ctrl: np.ndarray) -> None:
         """One control step for every character; ``ctrl`` Shape [n, nu] (PD targets)."""
         ctrl = np.asarray(ctrl, dtype=np.float64)
+        self._wrenched = np.any(self.pelvis_wrench != 0.0, axis=1)
         if ctrl.shape != (self.n, self.actuators.nu):
             raise ValueError(f"ctrl has shape {ctrl.shape}, expected {(self.n, self.actuators.nu)}")
         if not np.all(np.isfinite(ctrl)):

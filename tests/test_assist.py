@@ -1,0 +1,79 @@
+"""The assist dial and the key feasibility report, on real 10 s+ Bandai walks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import BANDAI_10S, DATA
+
+from blender_addon.core.clip import load_bvh_clip
+from blender_addon.core.engine import inbetween
+from blender_addon.core.keyframes import Keyframes, keys_every
+from blender_addon.core.sim import Push
+
+LONG_WALKS = [BANDAI_10S, DATA / "bandai" / "dataset-2_walk_elderly_001.bvh",
+              DATA / "bandai" / "dataset-2_walk_elderly_016.bvh"]
+
+
+@pytest.fixture(scope="module")
+def keys_10s():
+    return keys_every(load_bvh_clip(BANDAI_10S).clip, 1.0)
+
+
+@pytest.mark.parametrize("path", LONG_WALKS, ids=lambda p: p.stem)
+def test_full_assist_carries_the_key_tracker_through_a_long_walk(path):
+    keys = keys_every(load_bvh_clip(path).clip, 1.0)
+    assert keys.duration_s >= 10.0
+    unassisted = inbetween(keys)
+    assisted = inbetween(keys, assist=1.0)
+    assert unassisted.report.fell  # it really needs the help
+    assert not assisted.report.fell
+    cost = assisted.report.to_dict()
+    assert 0.0 < cost["assist_mean_bw"] <= cost["assist_peak_bw"] <= 1.0 + 1e-9
+
+
+def test_zero_assist_is_identical_to_no_assist(keys_10s):
+    a, b = inbetween(keys_10s), inbetween(keys_10s, assist=0.0)
+    assert np.array_equal(a.sim_clip.root_pos_m, b.sim_clip.root_pos_m)
+    assert np.array_equal(a.sim_clip.local_quat_wxyz, b.sim_clip.local_quat_wxyz)
+    assert b.report.to_dict()["assist_peak_bw"] == 0.0
+
+
+def test_a_push_still_moves_the_fully_assisted_character(keys_10s):
+    push = [Push("Hips", 0.5, 0.2, (0.0, 1.0, 0.0), 300.0)]
+    window = slice(int(0.7 * 30), int(1.0 * 30) + 1)  # the 0.3 s after the push
+    moved = {}
+    for assist in (0.0, 1.0):
+        calm = inbetween(keys_10s, assist=assist).sim_clip.root_pos_m
+        pushed = inbetween(keys_10s, assist=assist, pushes=push).sim_clip.root_pos_m
+        moved[assist] = np.linalg.norm((pushed - calm)[window], axis=1).max()
+    assert moved[0.0] > 0.05
+    assert moved[1.0] >= 0.5 * moved[0.0]
+
+
+def test_feasibility_flags_a_key_moved_far_away_and_not_the_real_keys(keys_10s):
+    clean = inbetween(keys_10s, assist=1.0).report.to_dict()
+    assert clean["infeasible_key_frames"] == []
+    root = keys_10s.root_pos_m.copy()
+    root[5] += (0.0, 1.5, 0.0)  # the key at frame 150, 1.5 m to the side
+    edited = Keyframes(keys_10s.times_s, root, keys_10s.local_quat_wxyz, keys_10s.skeleton)
+    report = inbetween(edited, assist=1.0).report.to_dict()
+    assert 150 in report["infeasible_key_frames"]
+    text = next(f["suggestion"] for f in report["feasibility"] if f["end_frame"] == 150)
+    assert "frame 150" in text
+
+
+def test_a_key_too_far_for_a_run_gets_a_later_frame_suggested(keys_10s):
+    root = keys_10s.root_pos_m.copy()
+    root[3:] += (6.0, 0.0, 0.0)  # everything from frame 90 on, 6 m further: no run covers it
+    edited = Keyframes(keys_10s.times_s, root, keys_10s.local_quat_wxyz, keys_10s.skeleton)
+    item = next(f for f in inbetween(edited).report.to_dict()["feasibility"]
+                if f["end_frame"] == 90)
+    assert "farther than a run covers" in item["suggestion"] and "≥ frame" in item["suggestion"]
+    later = int(item["suggestion"].split("≥ frame ")[1].split()[0].rstrip(":"))
+    assert later > 90
+
+
+def test_assist_outside_zero_to_one_is_rejected(keys_10s):
+    with pytest.raises(ValueError, match="between 0 and 1"):
+        inbetween(keys_10s, assist=1.5)
