@@ -16,10 +16,12 @@ from .features import Features
 from .rotations import axis_angle_from_quat, quat_conj, quat_mul, wrap_angle
 from .skeleton import JOINT_NAMES
 
-# ScaDiver's joint weights; joints it leaves unnamed get 0.2, the wrists (welded here) 0.
+# ScaDiver's joint weights; joints it leaves unnamed get 0.2; wrists (welded here) and toes (a
+# hinge whose mocap velocity is mostly ground-contact noise: 20+ rad/s errors) 0.
 JOINT_WEIGHT: dict[str, float] = {
     "Hips": 1.0, "UpperLeg_L": 0.5, "UpperLeg_R": 0.5, "LowerLeg_L": 0.3, "LowerLeg_R": 0.3,
     "Foot_L": 0.2, "Foot_R": 0.2, "Spine": 0.4, "Chest": 0.3, "Hand_L": 0.0, "Hand_R": 0.0,
+    "Toes_L": 0.0, "Toes_R": 0.0,
 }  # fmt: skip
 WEIGHTS = np.array([JOINT_WEIGHT.get(n, 0.2) for n in JOINT_NAMES])
 
