@@ -108,8 +108,11 @@ def _topmost(cands: list[int], parents: Sequence[int]) -> int | None:
     return min(cands, key=lambda i: len(_ancestors(i, parents)))
 
 
-def auto_map(names: Sequence[str], parents: Sequence[int]) -> dict[str, str]:
-    """Map an unknown humanoid rig by names of its extremities and its hierarchy."""
+def auto_map(names: Sequence[str], parents: Sequence[int], check: bool = True) -> dict[str, str]:
+    """Map an unknown humanoid rig by names of its extremities and its hierarchy.
+
+    ``check=False`` returns what was found even when joints are missing (a UI shows the gaps);
+    otherwise an incomplete mapping raises ``RigMappingError``."""
     usable = [i for i, n in enumerate(names) if not _IGNORED.search(n.split(":")[-1])]
     found: dict[str, int] = {}
     head = _topmost([i for i in usable if _has_word(names[i], ("head",))], parents)
@@ -158,7 +161,8 @@ def auto_map(names: Sequence[str], parents: Sequence[int]) -> dict[str, str]:
         if found["Chest"] in path and path.index(found["Chest"]) >= 2:
             found["Neck"] = path[path.index(found["Chest"]) - 1]
     mapping = {k: names[v] for k, v in found.items() if v is not None and v >= 0}
-    check_mapping(mapping, names)
+    if check:
+        check_mapping(mapping, names)
     return mapping
 
 

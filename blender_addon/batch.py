@@ -1,0 +1,177 @@
+"""Bake an armature of a .blend file headless, two ways:
+
+    blender --background SCENE.blend --python blender_addon/batch.py -- --armature NAME \\
+        --out OUT.blend [--policy FILE|none] [--push SPEC ...] [--random-pushes SPEC] \\
+        [--seed N] [--in-place] [--rig PRESET] [--mapping PRESET.json] [--report R.json]
+    python blender_addon/batch.py SCENE.blend --armature NAME --out OUT.blend ...  (bpy module)
+
+Exit code 0 on success; 2 with a one-line message on bad input (no such file or armature, an
+unmappable rig, too few keys, a bad push, a corrupt or mismatched policy); 3 if the simulation
+blew up; 1 on an unexpected error (with its traceback). Nothing is saved unless the bake
+succeeded. Under ``blender -b`` the code is passed on with ``sys.exit`` (an uncaught exception
+there would exit 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from pathlib import Path
+
+PUSH_HELP = ("FRAME:BODY:DX,DY,DZ:NEWTONS[:DURATION_S], e.g. 61:Chest:1,0,0:250:0.2 (the "
+             "scene frame where it starts; direction in Blender world axes)")
+RANDOM_HELP = ("SEED[:RATE_PER_S[:NEWTONS]]: random horizontal chest pushes, on average RATE "
+               "a second (1/3) of NEWTONS (225)")
+
+
+def split_argv(argv: list[str]) -> tuple[list[str], bool]:
+    """(the arguments for this script, whether Blender already opened the scene): under
+    ``blender ... --python batch.py -- ARGS`` they follow ``--``; with the bpy module they follow
+    the script name and start with the scene."""
+    if "--" in argv:
+        return argv[argv.index("--") + 1:], True
+    return argv[1:], False
+
+
+def parser(scene_open: bool) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="batch.py", description="Bake Physics In-between on an "
+                                "armature of a .blend file and save the result.")
+    if not scene_open:
+        p.add_argument("scene", type=Path, help="the .blend file to open")
+    p.add_argument("--armature", required=True, help="name of the armature object")
+    p.add_argument("--out", type=Path, required=True, help="where to save the baked .blend")
+    p.add_argument("--policy", default=None, help="ONNX policy; default: the bundled policy if "
+                   "there is one, else the non-learned key tracker; 'none': the key tracker")
+    p.add_argument("--push", action="append", default=[], metavar="SPEC", help=PUSH_HELP)
+    p.add_argument("--random-pushes", default=None, metavar="SPEC", help=RANDOM_HELP)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--in-place", action="store_true", help="overwrite the assigned action "
+                   "(a copy <action>_keys keeps the keys) instead of writing <action>_physics")
+    p.add_argument("--rig", default="auto", help="mapping preset when the armature has no "
+                   "mapping table: auto, bandai, lafan1, cmu_cgspeed, cmu_fbx, mixamo")
+    p.add_argument("--mapping", type=Path, default=None, help="a mapping preset file (JSON)")
+    p.add_argument("--report", type=Path, default=None, help="write the bake report here")
+    return p
+
+
+def parse_random(spec: str):
+    from .blender.bake_options import RandomPushSpec
+
+    parts = spec.split(":")
+    try:
+        values = [float(x) for x in parts]
+    except ValueError:
+        raise ValueError(f"random pushes {spec!r}: numbers expected; format {RANDOM_HELP}"
+                         ) from None
+    if not 1 <= len(values) <= 3 or values[0] != int(values[0]):
+        raise ValueError(f"random pushes {spec!r}: expected {RANDOM_HELP}")
+    defaults = RandomPushSpec()
+    rate = values[1] if len(values) > 1 else defaults.rate_per_s
+    strength = values[2] if len(values) > 2 else defaults.strength_n
+    return RandomPushSpec(int(values[0]), rate, strength)
+
+
+def options_from_args(args: argparse.Namespace, settings=None):
+    """``BakeOptions`` from the command line (and the armature's own mapping table)."""
+    from .blender.bake_options import POLICY_AUTO, POLICY_TRACKER, BakeOptions, PushSpec
+    from .blender.mapping_logic import preset_from_json
+    from .blender.props import mapping_dict
+    from .cli_args import parse_push
+
+    pushes = []
+    for spec in args.push:
+        p = parse_push(spec)  # its time field is a frame here
+        pushes.append(PushSpec(p.start_s, p.body, p.direction, p.magnitude_n, p.duration_s))
+    policy = POLICY_AUTO if args.policy is None else (
+        POLICY_TRACKER if args.policy == "none" else str(Path(args.policy).resolve()))
+    bones = mapping_dict(settings) if settings is not None else {}
+    if args.mapping is not None:
+        _, bones = preset_from_json(args.mapping.read_text(), args.mapping.name)
+    return BakeOptions(policy=policy, seed=args.seed, pushes=tuple(pushes),
+                       random_pushes=parse_random(args.random_pushes)
+                       if args.random_pushes else None,
+                       in_place=args.in_place, bones=bones, rig=args.rig)
+
+
+def run(args: argparse.Namespace, scene_open: bool) -> int:
+    import bpy
+
+    from . import register, unregister
+
+    registered_here = not hasattr(bpy.types.Object, "physics_inbetween")
+    if registered_here:  # the bpy module, or Blender without the extension enabled
+        register()
+    try:
+        return _bake_and_save(args, scene_open)
+    finally:
+        if registered_here:  # bpy 4.2's module crashes at exit with classes left registered
+            unregister()
+
+
+def _bake_and_save(args: argparse.Namespace, scene_open: bool) -> int:
+    import json
+
+    import bpy
+
+    from .blender.bake import BakeError, bake
+
+    if not scene_open:
+        if not args.scene.is_file():
+            raise BakeError(f"{args.scene}: no such .blend file")
+        bpy.ops.wm.open_mainfile(filepath=str(args.scene.resolve()))
+    obj = bpy.data.objects.get(args.armature)
+    if obj is None:
+        arms = [o.name for o in bpy.data.objects if o.type == "ARMATURE"]
+        raise BakeError(f"no object {args.armature!r} in the scene; armatures: "
+                        f"{', '.join(arms) or 'none'}")
+    options = options_from_args(args, getattr(obj, "physics_inbetween", None))
+    res = bake(bpy.context.scene, obj, options)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(args.out.resolve()), copy=True)
+    if args.report:
+        args.report.write_text(json.dumps({**res.summary, "timings_s": res.timings_s},
+                                          indent=1))
+    falls = ", ".join(f"{f:g}" for f in res.summary["fall_frames"]) or "none"
+    print(f"{args.out}: {res.frames} frames baked into {res.action} on {obj.name} "
+          f"({res.summary['policy']}); falls at frames: {falls}; "
+          f"{res.timings_s['total_s']:.2f} s")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args_list, scene_open = split_argv(sys.argv if argv is None else argv)
+    try:
+        args = parser(scene_open).parse_args(args_list)
+    except SystemExit as exc:  # --help, or argparse's own message on a bad option
+        return int(exc.code or 0)
+    from .blender.bake import user_errors
+    from .core.sim import SimulationBlowUp
+
+    try:
+        return run(args, scene_open)
+    except SimulationBlowUp as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 3
+    except user_errors() as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+
+
+def _import_package():
+    """This file run as a script: import the add-on it belongs to (the enabled extension's
+    module when Blender has one for this folder, else the folder as a package)."""
+    here = Path(__file__).resolve().parent
+    for name, mod in list(sys.modules.items()):
+        if name.startswith("bl_ext.") and name.count(".") == 2:
+            if Path(getattr(mod, "__file__", "") or "").resolve().parent == here:
+                return name
+    if sys.path and Path(sys.path[0] or ".").resolve() == here:
+        sys.path.pop(0)  # `python blender_addon/batch.py`: keep our modules off the top level
+    sys.path.insert(0, str(here.parent))
+    return here.name
+
+
+if __name__ == "__main__":
+    package = _import_package()
+    sys.exit(importlib.import_module(f"{package}.batch").main())

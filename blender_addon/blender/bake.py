@@ -1,0 +1,229 @@
+"""One bake, shared by the operator (UI and headless) and the batch script.
+
+``bake_steps`` is a generator: it reads the armature (changing nothing), runs the engine while
+yielding progress fractions, and only then writes, so stopping it early (a cancel) or any error
+before the end leaves the scene exactly as it was. Default: a new action ``<action>_physics``,
+a copy of the original with the mapped channels replaced by one key per frame, assigned to the
+armature; the original action is not touched. In place: the assigned action is overwritten and
+a copy ``<action>_keys`` keeps the keys. Either way "revert" reassigns the action holding them.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import action_io
+from .bake_logic import (
+    keyframes_from_samples,
+    map_rig,
+    out_frames,
+    pose_from_canonical,
+    resolve_bones,
+)
+from .bake_options import (
+    BakeOptions,
+    engine_kwargs,
+    engine_pushes,
+    keys_in_range,
+    load_controller,
+    report_summary,
+)
+from .rig_read import armature_rest, bone_path, key_frames, pose_samples
+from .rotation_modes import channels_from_quat, rotation_property
+
+
+class BakeError(ValueError):
+    """Bad input for a bake; the message is for the user."""
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions that mean "bad input" (reported, nothing changed) rather than a bug."""
+    from ..core.contract import PolicyError
+    from ..core.engine import Cancelled
+    from ..core.keyframes import KeyframeError
+    from ..core.rig_names import RigMappingError
+    from ..core.sim import SimulationBlowUp
+
+    return (BakeError, RigMappingError, KeyframeError, PolicyError, SimulationBlowUp, Cancelled,
+            ValueError, OSError)
+
+
+def why_not_bakeable(obj) -> str | None:
+    """None when ``obj`` can be baked, else the reason (also the operators' poll message)."""
+    if obj is None:
+        return "no active object: select an armature"
+    if obj.type != "ARMATURE":
+        return f"{obj.name} is a {obj.type.lower()}, not an armature"
+    ad = obj.animation_data
+    if ad is None or ad.action is None:
+        return f"armature {obj.name} has no action to take keys from"
+    return None
+
+
+@dataclass
+class BakeResult:
+    action: str
+    frames: int
+    channels: int
+    summary: dict
+    timings_s: dict
+    """Seconds spent reading (keys, mapping, controller), simulating and writing."""
+    frame_numbers: np.ndarray
+    """Shape [T]: the frames written."""
+    root_pos_m: np.ndarray
+    """Shape [T, 3]: the canonical motion written (root), for checks and demos."""
+    local_quat_wxyz: np.ndarray
+    """Shape [T, J, 4]: the canonical motion written (joint rotations)."""
+
+
+def source_action(obj, settings):
+    """The action holding the keys: the assigned one, or the original behind a bake's result."""
+    action = obj.animation_data.action
+    if settings is not None and settings.baked_action == action and settings.source_action:
+        return settings.source_action
+    return action
+
+
+def slot_for(action, identifier):
+    if not action_io.SLOTTED or identifier is None:
+        return None
+    return next((s for s in action.slots if s.identifier == identifier), None) or (
+        action.slots[0] if len(action.slots) else None)
+
+
+def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]:
+    """Yield progress in [0, 1], then a ``BakeResult``; raises the errors of ``user_errors``."""
+    reason = why_not_bakeable(obj)
+    if reason:
+        raise BakeError(reason)
+    t0 = time.perf_counter()
+    settings = getattr(obj, "physics_inbetween", None)
+    source = source_action(obj, settings)
+    ident = getattr(action_io.assigned_slot(obj), "identifier", None)
+    src_slot = slot_for(source, ident)
+    rest = armature_rest(obj)
+    preset, bones = resolve_bones(rest, options.bones, options.rig)
+    hips = bones["Hips"]
+    if obj.data.bones[hips].use_connect:
+        raise BakeError(f"hips bone {hips!r} is connected to its parent, so it cannot carry "
+                        "the root motion; disconnect it")
+    fps = scene.render.fps / scene.render.fps_base
+    frames = keys_in_range(key_frames(obj, source, src_slot, list(bones.values()), hips),
+                           options.frame_range)
+    if len(frames) < 2:
+        raise BakeError(f"need at least 2 keys on the mapped bones of {obj.name} "
+                        f"(action {source.name}), found {len(frames)}"
+                        + (f" at frame {frames[0]:g}" if len(frames) else ""))
+    samples = pose_samples(obj, source, src_slot, frames, rest)
+    mapped = map_rig(rest, samples, bones, preset, scene.unit_settings.scale_length)
+    keys = keyframes_from_samples(mapped, samples, fps)
+    controller, humanoid, spec = load_controller(options.policy)
+    pushes = engine_pushes(options, mapped.rig_map.axes_quat_wxyz, frames[0], fps,
+                           keys.duration_s)
+    t_read = time.perf_counter() - t0
+
+    from ..core.engine import InbetweenResult, run_inbetween
+
+    result = None
+    for item in run_inbetween(keys, **engine_kwargs(options, controller, humanoid, pushes)):
+        if isinstance(item, InbetweenResult):
+            result = item
+        else:
+            yield 0.95 * float(item)
+    t_sim = time.perf_counter() - t0 - t_read
+
+    out = out_frames(frames[0], frames[-1])
+    root, rot = result.clip.sample((out - frames[0]) / fps)
+    mapped_idx = mapped.mapped_bones()
+    unmapped = [j for j in range(len(rest.names)) if j not in set(mapped_idx)]
+    hips_chain = _ancestors(rest.parents, mapped.hips_bone)
+    keep = pose_samples(obj, source, src_slot, out, rest, bones=unmapped, loc_bones=hips_chain)
+    basis, hips_loc = pose_from_canonical(mapped, root, rot, keep)
+    if not (np.all(np.isfinite(basis)) and np.all(np.isfinite(hips_loc))):
+        raise BakeError("the simulated motion has non-finite values; nothing was written")
+    t_w = time.perf_counter()
+    name, channels = _write(obj, settings, source, ident, options, rest, mapped_idx,
+                            mapped.hips_bone, out, basis, hips_loc)
+    t_write = time.perf_counter() - t_w
+    summary = report_summary(result.report.to_dict(), float(frames[0]), fps)
+    summary.update(action=name, preset=mapped.rig_map.preset,
+                   policy=spec.summary() if spec is not None else controller.name,
+                   first_frame=float(out[0]), last_frame=float(out[-1]))
+    if settings is not None:
+        settings.report_json = json.dumps(summary)
+    yield BakeResult(name, len(out), channels, summary,
+                     {"read_s": t_read, "simulate_s": t_sim, "write_s": t_write,
+                      "total_s": time.perf_counter() - t0}, out, root, rot)
+
+
+def _ancestors(parents: np.ndarray, j: int) -> list[int]:
+    out = []
+    while parents[j] >= 0:
+        j = int(parents[j])
+        out.append(j)
+    return out
+
+
+def _write(obj, settings, source, ident, options: BakeOptions, rest, mapped_idx, hips, out,
+           basis, hips_loc) -> tuple[str, int]:
+    """Write the dense channels; on any failure undo what was written here and re-raise."""
+    assigned = obj.animation_data.action
+    old_baked = settings.baked_action if settings is not None else None
+    created = None
+    try:
+        if options.in_place:
+            target = assigned
+            if source is assigned:  # keep the keys in a copy for "revert"
+                source = created = action_io.copy_action(assigned, f"{assigned.name}_keys")
+        else:
+            target = created = action_io.copy_action(source, f"{source.name}_physics")
+        writer = action_io.CurveWriter(target, slot_for(target, ident))
+        channels = 0
+        for j in mapped_idx:
+            name, mode = rest.names[j], rest.rotation_modes[j]
+            values = channels_from_quat(mode, basis[:, j])
+            writer.write(bone_path(name, rotation_property(mode)), name, out, values)
+            channels += values.shape[1]
+        writer.write(bone_path(rest.names[hips], "location"), rest.names[hips], out, hips_loc)
+        channels += 3
+        action_io.assign(obj, target, ident)
+    except Exception:
+        if created is not None:
+            action_io.assign(obj, assigned, ident)
+            import bpy
+
+            bpy.data.actions.remove(created)
+        raise
+    if (not options.in_place and old_baked is not None and old_baked != source
+            and old_baked != target and old_baked.name == f"{source.name}_physics"):
+        import bpy
+
+        bpy.data.actions.remove(old_baked)  # a re-bake replaces the previous result
+        target.name = f"{source.name}_physics"
+    if settings is not None:
+        settings.source_action = source
+        settings.baked_action = target
+    return target.name, channels
+
+
+def bake(scene, obj, options: BakeOptions, progress=None, cancel=None) -> BakeResult:
+    """Run ``bake_steps`` to the end; ``cancel()`` returning True stops it (nothing written)."""
+    from ..core.engine import Cancelled
+
+    steps = bake_steps(scene, obj, options)
+    try:
+        for item in steps:
+            if isinstance(item, BakeResult):
+                return item
+            if progress is not None:
+                progress(item)
+            if cancel is not None and cancel():
+                raise Cancelled("bake cancelled; nothing was changed")
+    finally:
+        steps.close()
+    raise RuntimeError("bake ended without a result")

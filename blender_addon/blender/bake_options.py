@@ -1,0 +1,180 @@
+"""What a bake is asked to do, and the bpy-free pieces around the engine call.
+
+``BakeOptions`` is what the panel, the operator and the batch script fill in; pushes are given
+in scene frames and Blender world axes and converted here to the engine's seconds and canonical
+axes. Also: the key-spacing check the panel shows and the bake report's short form.
+No bpy; mujoco and onnxruntime are imported only when a controller or the engine is made.
+(Room is left for an assist amount and a kinematic preview mode: new fields go here and into
+``engine_kwargs``.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..core.rotations import quat_rotate
+from ..core.skeleton import JOINT_NAMES
+
+POLICY_AUTO, POLICY_TRACKER = "auto", "tracker"
+DEFAULT_INTERVAL_S = (1.0, 1.0)  # what the non-learned key tracker is documented for
+
+
+@dataclass(frozen=True)
+class PushSpec:
+    """A push as an animator gives it."""
+
+    frame: float
+    """Scene frame where the push starts."""
+    body: str
+    """Canonical body it acts on (Hips, Chest, Head, ...)."""
+    direction: tuple[float, float, float]
+    """Direction in Blender world axes (any length)."""
+    strength_n: float
+    """Force in newtons."""
+    duration_s: float = 0.2
+    """How long the force is held, seconds."""
+
+
+@dataclass(frozen=True)
+class RandomPushSpec:
+    """Random horizontal chest pushes: spacing 2/3–4/3 of 1/rate, strength 2/3–4/3 of it."""
+
+    seed: int = 0
+    rate_per_s: float = 1.0 / 3.0
+    """Mean pushes per second (1/3: one every 2–4 s, as the CLI's --random-pushes)."""
+    strength_n: float = 225.0
+    """Mean strength (225: 150–300 N, as the CLI's)."""
+
+
+@dataclass(frozen=True)
+class BakeOptions:
+    policy: str = POLICY_AUTO
+    """"auto" (the bundled policy, else the key tracker), "tracker", or a policy file path."""
+    seed: int = 0
+    """Engine seed (added to the random-push seed)."""
+    pushes: tuple[PushSpec, ...] = ()
+    random_pushes: RandomPushSpec | None = None
+    frame_range: tuple[float, float] | None = None
+    """Only keys inside this range (inclusive) are used; None: all keys."""
+    in_place: bool = False
+    """Write into the assigned action (a backup copy keeps the keys) instead of a new one."""
+    bones: dict[str, str] = field(default_factory=dict)
+    """The user's mapping {canonical joint: bone}; empty: detect it."""
+    rig: str = "auto"
+    """Preset to use when ``bones`` is empty: "auto" or a preset name."""
+
+
+def engine_pushes(options: BakeOptions, world_to_canonical_wxyz: np.ndarray, first_frame: float,
+                  fps: float, duration_s: float) -> list:
+    """The engine's ``Push`` list (seconds from the first key, canonical axes)."""
+    from ..core.sim import Push, random_pushes
+
+    out = []
+    for p in options.pushes:
+        if p.body not in JOINT_NAMES:
+            raise ValueError(f"push on unknown body {p.body!r}; bodies: {', '.join(JOINT_NAMES)}")
+        d = quat_rotate(world_to_canonical_wxyz, np.asarray(p.direction, dtype=np.float64))
+        push = Push(p.body, (p.frame - first_frame) / fps, float(p.duration_s),
+                    tuple(float(x) for x in d), float(p.strength_n))
+        push.force_n()  # validates the direction
+        if push.duration_s <= 0 or push.magnitude_n < 0:
+            raise ValueError(f"push at frame {p.frame:g}: strength must be ≥ 0 and duration > 0")
+        out.append(push)
+    rp = options.random_pushes
+    if rp is not None:
+        if rp.rate_per_s <= 0 or rp.strength_n < 0:
+            raise ValueError("random pushes: rate must be > 0 and strength ≥ 0")
+        every = 1.0 / rp.rate_per_s
+        out += random_pushes(rp.seed + options.seed, duration_s,
+                             interval_s=(every * 2 / 3, every * 4 / 3),
+                             magnitude_n=(rp.strength_n * 2 / 3, rp.strength_n * 4 / 3))
+    return out
+
+
+def load_controller(policy: str):
+    """(controller, humanoid or None, PolicySpec or None) for ``policy`` (raises PolicyError)."""
+    from ..core.contract import PolicyError
+    from ..core.controllers import KeyTracker, OnnxPolicy
+    from ..core.defaults import DEFAULT_POLICY_FILE, default_humanoid, expected_spec
+
+    if not policy:
+        raise PolicyError("no policy file chosen")
+    path = policy
+    if policy == POLICY_AUTO:
+        path = str(DEFAULT_POLICY_FILE) if DEFAULT_POLICY_FILE.is_file() else POLICY_TRACKER
+    if path == POLICY_TRACKER:
+        return KeyTracker(), None, None
+    humanoid = default_humanoid()
+    controller = OnnxPolicy(Path(path), expected_spec(humanoid))
+    return controller, humanoid, controller.spec
+
+
+def engine_kwargs(options: BakeOptions, controller, humanoid, pushes: list) -> dict:
+    """Keyword arguments of ``core.engine.run_inbetween`` (output at the control rate: the
+    bake samples it at the scene's frames itself)."""
+    from ..core.defaults import CONTROL_HZ
+
+    return dict(controller=controller, humanoid=humanoid, pushes=pushes, seed=options.seed,
+                out_fps=float(CONTROL_HZ))
+
+
+def keys_in_range(frames: np.ndarray, frame_range: tuple[float, float] | None) -> np.ndarray:
+    frames = np.asarray(frames, dtype=np.float64)
+    if frame_range is None:
+        return frames
+    lo, hi = frame_range
+    if hi < lo:
+        raise ValueError(f"frame range {lo:g}–{hi:g} is empty")
+    return frames[(frames >= lo - 1e-6) & (frames <= hi + 1e-6)]
+
+
+@dataclass(frozen=True)
+class KeySpacing:
+    count: int
+    first: float
+    last: float
+    mean_interval_s: float
+    off_frames: tuple[float, ...]
+    """Frames of the keys ending an interval outside the supported spacing."""
+    supported_s: tuple[float, float]
+
+    def warning(self) -> str:
+        if not self.off_frames:
+            return ""
+        lo, hi = self.supported_s
+        want = f"{lo:g} s" if lo == hi else f"{lo:g}–{hi:g} s"
+        frames = ", ".join(f"{f:g}" for f in self.off_frames[:8])
+        more = f" and {len(self.off_frames) - 8} more" if len(self.off_frames) > 8 else ""
+        return f"key spacing differs from the policy's {want} at frames {frames}{more}"
+
+
+def key_spacing(frames: np.ndarray, fps: float, supported_s: tuple[float, float] | None = None
+                ) -> KeySpacing:
+    """Count, range and mean interval of the keys; keys whose interval from the previous key is
+    off the supported spacing by more than half a frame."""
+    f = np.asarray(frames, dtype=np.float64)
+    lo, hi = supported_s or DEFAULT_INTERVAL_S
+    if len(f) == 0:
+        return KeySpacing(0, 0.0, 0.0, 0.0, (), (lo, hi))
+    gaps = np.diff(f) / fps
+    tol = 0.5 / fps
+    off = tuple(float(x) for x in f[1:][(gaps < lo - tol) | (gaps > hi + tol)])
+    mean = float(gaps.mean()) if len(gaps) else 0.0
+    return KeySpacing(len(f), float(f[0]), float(f[-1]), mean, off, (lo, hi))
+
+
+def report_summary(report: dict, first_frame: float, fps: float) -> dict:
+    """The engine report in scene terms: per-key error (cm) by frame, falls by frame."""
+    keys = [{"frame": round(first_frame + k["time_s"] * fps, 2),
+             "error_cm": round(100 * k["mpjpe_m"], 1),
+             "root_error_cm": round(100 * k["root_error_m"], 1)} for k in report["keys"]]
+    return {
+        "controller": report["controller"], "seed": report["seed"],
+        "wall_time_s": round(report["wall_time_s"], 3),
+        "mean_key_error_cm": round(100 * report["mean_key_mpjpe_m"], 1),
+        "fall_frames": [round(first_frame + t * fps, 1) for t in report["fall_times_s"]],
+        "pushes": len(report["pushes"]), "keys": keys,
+    }

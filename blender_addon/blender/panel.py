@@ -1,0 +1,232 @@
+"""View3D > Sidebar > "Physics In-between": keys, rig mapping, policy, output, pushes, report.
+
+Drawing only reads: the key summary and the detected mapping are computed from the action's
+key frames and the bone names (cached by names), never by evaluating the scene.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+
+import bpy
+
+from . import action_io
+from .bake_options import KeySpacing, key_spacing
+from .mapping_logic import Detection, detect
+from .props import mapping_dict
+
+CATEGORY = "Physics In-between"
+
+
+@lru_cache(maxsize=32)
+def _detect_cached(names: tuple[str, ...], parents: tuple[int, ...]) -> Detection:
+    return detect(names, parents)
+
+
+def detection(obj) -> Detection:
+    bones = obj.data.bones
+    index = {b.name: i for i, b in enumerate(bones)}
+    return _detect_cached(tuple(b.name for b in bones),
+                          tuple(index[b.parent.name] if b.parent else -1 for b in bones))
+
+
+def current_bones(obj) -> dict[str, str]:
+    table = mapping_dict(obj.physics_inbetween)
+    return table if table else detection(obj).bones
+
+
+def keys_summary(obj, scene) -> KeySpacing | None:
+    """Keys on the mapped bones of the action holding the keys; None without an action."""
+    from .bake import slot_for, source_action
+    from .rig_read import key_frames
+
+    ad = obj.animation_data
+    if ad is None or ad.action is None:
+        return None
+    settings = obj.physics_inbetween
+    source = source_action(obj, settings)
+    slot = slot_for(source, getattr(action_io.assigned_slot(obj), "identifier", None))
+    bones = current_bones(obj)
+    names = [b for b in bones.values() if b in obj.pose.bones]
+    frames = key_frames(obj, source, slot, names, bones.get("Hips", ""))
+    fps = scene.render.fps / scene.render.fps_base
+    return key_spacing(frames, fps, tuple(settings.policy_key_interval))
+
+
+class _Sub:
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = CATEGORY
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == "ARMATURE"
+
+
+class PIB_PT_main(_Sub, bpy.types.Panel):
+    bl_label = "Physics In-between"
+    bl_idname = "PIB_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return True  # says why nothing can be baked
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        from .bake import why_not_bakeable
+
+        reason = why_not_bakeable(obj)
+        if reason and (obj is None or obj.type != "ARMATURE"):
+            layout.label(text=reason, icon="INFO")
+            return
+        settings = obj.physics_inbetween
+        if reason:
+            layout.label(text=reason, icon="ERROR")
+        else:
+            box = layout.box()
+            try:
+                info = keys_summary(obj, context.scene)
+            except ValueError as exc:  # a rig the mapping cannot read
+                box.alert = True
+                box.label(text=" ".join(str(exc).split()), icon="ERROR")
+            else:
+                box.label(text=f"{info.count} keys, frames {info.first:g}–{info.last:g}",
+                          icon="KEYFRAME")
+                box.label(text=f"every {info.mean_interval_s:.2f} s on average")
+                if info.warning():
+                    row = box.row()
+                    row.alert = True
+                    row.label(text=info.warning(), icon="ERROR")
+        if settings.is_baking:
+            layout.progress(factor=settings.progress, type="BAR",
+                            text=f"Baking… {100 * settings.progress:.0f}% (Esc cancels)")
+        row = layout.row(align=True)
+        row.scale_y = 1.4
+        row.operator("physics_inbetween.bake", icon="PHYSICS")
+        layout.operator("physics_inbetween.revert", icon="LOOP_BACK")
+
+
+class PIB_PT_mapping(_Sub, bpy.types.Panel):
+    bl_label = "Rig Mapping"
+    bl_parent_id = "PIB_PT_main"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        settings = obj.physics_inbetween
+        found = detection(obj)
+        row = layout.row(align=True)
+        row.operator("physics_inbetween.detect_mapping", icon="VIEWZOOM")
+        row.operator("physics_inbetween.clear_mapping", text="", icon="X")
+        row = layout.row(align=True)
+        row.operator("physics_inbetween.load_mapping", text="Load", icon="FILE_FOLDER")
+        row.operator("physics_inbetween.save_mapping", text="Save", icon="FILE_TICK")
+        if not settings.mapping:
+            text = (f"automatic: {found.preset}" if not found.missing
+                    else "automatic: no bone for " + ", ".join(found.missing))
+            row = layout.row()
+            row.alert = bool(found.missing)
+            row.label(text=text)
+            return
+        layout.label(text=f"table ({settings.mapping_preset or 'edited'})")
+        col = layout.column(align=True)
+        for item in settings.mapping:
+            row = col.row(align=True)
+            row.alert = not item.bone or item.bone not in obj.data.bones
+            row.label(text=item.joint)
+            row.prop_search(item, "bone", obj.data, "bones", text="")
+
+
+class PIB_PT_policy(_Sub, bpy.types.Panel):
+    bl_label = "Policy"
+    bl_parent_id = "PIB_PT_main"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.active_object.physics_inbetween
+        layout.prop(settings, "policy_mode", expand=True)
+        if settings.policy_mode == "FILE":
+            layout.prop(settings, "policy_path", text="")
+        row = layout.row(align=True)
+        row.label(text=settings.policy_summary or "not checked yet")
+        row.operator("physics_inbetween.check_policy", text="", icon="CHECKMARK")
+
+
+class PIB_PT_output(_Sub, bpy.types.Panel):
+    bl_label = "Output"
+    bl_parent_id = "PIB_PT_main"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.active_object.physics_inbetween
+        layout.prop(settings, "use_in_place")
+        row = layout.row(align=True)
+        row.prop(settings, "use_frame_range", text="")
+        sub = row.row(align=True)
+        sub.active = settings.use_frame_range
+        sub.prop(settings, "frame_start")
+        sub.prop(settings, "frame_end")
+        layout.prop(settings, "seed")
+
+
+class PIB_PT_pushes(_Sub, bpy.types.Panel):
+    bl_label = "Pushes"
+    bl_parent_id = "PIB_PT_main"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.active_object.physics_inbetween
+        layout.operator("physics_inbetween.add_push", icon="ADD",
+                        text="Add Push at Current Frame")
+        for i, push in enumerate(settings.pushes):
+            box = layout.box()
+            row = box.row(align=True)
+            row.prop(push, "frame")
+            row.prop(push, "body", text="")
+            op = row.operator("physics_inbetween.remove_push", text="", icon="X")
+            op.index = i
+            box.row(align=True).prop(push, "direction", text="")
+            row = box.row(align=True)
+            row.prop(push, "strength_n")
+            row.prop(push, "duration_s")
+        layout.prop(settings, "use_random_pushes")
+        col = layout.column(align=True)
+        col.active = settings.use_random_pushes
+        col.prop(settings, "random_push_rate")
+        col.prop(settings, "random_push_strength")
+        col.prop(settings, "random_push_seed")
+
+
+class PIB_PT_report(_Sub, bpy.types.Panel):
+    bl_label = "Last Bake"
+    bl_parent_id = "PIB_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return _Sub.poll(context) and bool(context.active_object.physics_inbetween.report_json)
+
+    def draw(self, context):
+        layout = self.layout
+        rep = json.loads(context.active_object.physics_inbetween.report_json)
+        layout.label(text=f"{rep['action']}: frames {rep['first_frame']:g}–"
+                          f"{rep['last_frame']:g}, {rep['wall_time_s']:.2f} s")
+        layout.label(text=rep["policy"])
+        falls = ", ".join(f"{f:g}" for f in rep["fall_frames"])
+        row = layout.row()
+        row.alert = bool(falls)
+        row.label(text=f"falls at frames {falls}" if falls else "no falls", icon="ERROR"
+                  if falls else "CHECKMARK")
+        layout.label(text=f"mean key error {rep['mean_key_error_cm']:.1f} cm")
+        col = layout.column(align=True)
+        for k in rep["keys"]:
+            col.label(text=f"key {k['frame']:g}: {k['error_cm']:.1f} cm "
+                           f"(root {k['root_error_cm']:.1f} cm)")
+
+
+CLASSES = (PIB_PT_main, PIB_PT_mapping, PIB_PT_policy, PIB_PT_output, PIB_PT_pushes,
+           PIB_PT_report)

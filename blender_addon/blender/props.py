@@ -1,0 +1,117 @@
+"""Per-armature settings (``Object.physics_inbetween``): mapping, policy, output, pushes, report.
+
+``bake_options(settings)`` turns them into the bpy-free ``BakeOptions`` the bake runs on.
+"""
+
+
+import bpy
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)  # fmt: skip
+
+from ..core.skeleton import JOINT_NAMES
+from .bake_options import POLICY_AUTO, POLICY_TRACKER, BakeOptions, PushSpec, RandomPushSpec
+
+BODY_ITEMS = [(j, j, f"push the simulated {j}") for j in JOINT_NAMES]
+POLICY_ITEMS = [
+    ("DEFAULT", "Bundled", "the policy shipped with the add-on; the non-learned key tracker "
+     "until one ships"),
+    ("FILE", "File", "an ONNX policy exported by the trainer"),
+    ("TRACKER", "Key tracker", "the non-learned controller: PD tracking of the keys' slerp, "
+     "no balance"),
+]
+
+
+class PIB_PG_push(bpy.types.PropertyGroup):
+    frame: FloatProperty(name="Frame", description="Scene frame where the push starts")
+    body: EnumProperty(name="Body", items=BODY_ITEMS, default="Chest")
+    direction: FloatVectorProperty(name="Direction", size=3, default=(1.0, 0.0, 0.0),
+                                   description="Push direction in world axes")
+    strength_n: FloatProperty(name="Strength", default=250.0, min=0.0, soft_max=1000.0,
+                              max=1e9, description="Force in newtons")
+    duration_s: FloatProperty(name="Duration", default=0.2, min=0.01, soft_max=2.0,
+                              description="How long the force is held, seconds")
+
+
+class PIB_PG_joint(bpy.types.PropertyGroup):
+    joint: StringProperty(name="Joint", description="Canonical joint")
+    bone: StringProperty(name="Bone", description="The armature's bone for this joint")
+
+
+class PIB_PG_settings(bpy.types.PropertyGroup):
+    mapping: CollectionProperty(type=PIB_PG_joint)
+    mapping_preset: StringProperty(name="Detected", default="")
+    policy_mode: EnumProperty(name="Policy", items=POLICY_ITEMS, default="DEFAULT")
+    policy_path: StringProperty(name="Policy file", subtype="FILE_PATH")
+    policy_summary: StringProperty(name="Policy summary", default="")
+    policy_key_interval: FloatVectorProperty(
+        size=2, default=(1.0, 1.0), description="Key spacing (s) the checked policy supports")
+    use_in_place: BoolProperty(
+        name="Bake in place", default=False,
+        description="Overwrite the assigned action (a copy <action>_keys keeps the keys) "
+                    "instead of writing a new action <action>_physics")
+    use_frame_range: BoolProperty(name="Frame range", default=False,
+                                  description="Use only the keys inside a frame range")
+    frame_start: IntProperty(name="Start", default=1)
+    frame_end: IntProperty(name="End", default=250)
+    seed: IntProperty(name="Seed", default=0, min=0)
+    pushes: CollectionProperty(type=PIB_PG_push)
+    push_index: IntProperty(default=0)
+    use_random_pushes: BoolProperty(name="Random pushes", default=False)
+    random_push_rate: FloatProperty(name="Rate", default=1.0 / 3.0, min=0.01, soft_max=2.0,
+                                    description="Mean pushes per second")
+    random_push_strength: FloatProperty(name="Strength", default=225.0, min=0.0,
+                                        soft_max=1000.0, description="Mean force, newtons")
+    random_push_seed: IntProperty(name="Seed", default=0, min=0)
+    progress: FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0)
+    is_baking: BoolProperty(default=False)
+    report_json: StringProperty(default="")
+    source_action: PointerProperty(type=bpy.types.Action,
+                                   description="The action holding the keys of the last bake")
+    baked_action: PointerProperty(type=bpy.types.Action,
+                                  description="The action the last bake wrote")
+
+
+def mapping_dict(settings) -> dict[str, str]:
+    """The mapping table as {canonical joint: bone}, rows without a bone left out. (Not a
+    method: a method on a PropertyGroup makes bpy 4.2's module crash at interpreter exit.)"""
+    return {m.joint: m.bone for m in settings.mapping if m.bone}
+
+
+def policy_choice(settings) -> str:
+    if settings.policy_mode == "TRACKER":
+        return POLICY_TRACKER
+    if settings.policy_mode == "FILE":
+        return bpy.path.abspath(settings.policy_path) if settings.policy_path else ""
+    return POLICY_AUTO
+
+
+def bake_options(settings) -> BakeOptions:
+    pushes = tuple(PushSpec(p.frame, p.body, tuple(p.direction), p.strength_n, p.duration_s)
+                   for p in settings.pushes)
+    random = (RandomPushSpec(settings.random_push_seed, settings.random_push_rate,
+                             settings.random_push_strength)
+              if settings.use_random_pushes else None)
+    frame_range = ((settings.frame_start, settings.frame_end)
+                   if settings.use_frame_range else None)
+    return BakeOptions(policy=policy_choice(settings), seed=settings.seed, pushes=pushes,
+                       random_pushes=random, frame_range=frame_range,
+                       in_place=settings.use_in_place, bones=mapping_dict(settings))
+
+
+CLASSES = (PIB_PG_push, PIB_PG_joint, PIB_PG_settings)
+
+
+def register_props() -> None:
+    bpy.types.Object.physics_inbetween = PointerProperty(type=PIB_PG_settings)
+
+
+def unregister_props() -> None:
+    del bpy.types.Object.physics_inbetween

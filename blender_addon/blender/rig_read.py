@@ -1,0 +1,113 @@
+"""Read an armature into arrays: its rest pose, its key frames and its channels at any frames.
+
+Channels come from the action's F-curves (``fcurve.evaluate``), so nothing in the scene moves
+while reading; a channel without an F-curve keeps the pose bone's current value. The armature
+object's own transform is read the same way (its location / rotation / scale F-curves, under a
+static parent). Constraints and drivers are not evaluated.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.rotations import matrix_from_quat
+from . import action_io
+from .bake_logic import PoseSamples
+from .rig_logic import ArmatureRest
+from .rotation_modes import channel_count, quat_from_channels, rotation_property
+
+
+def armature_rest(obj) -> ArmatureRest:
+    bones = obj.data.bones
+    names = tuple(b.name for b in bones)
+    index = {n: i for i, n in enumerate(names)}
+    parents = np.array([index[b.parent.name] if b.parent else -1 for b in bones])
+    mats = np.empty(len(bones) * 16, dtype=np.float32)
+    bones.foreach_get("matrix_local", mats)
+    # foreach_get gives each 4x4 column-major
+    mats = mats.reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)
+    lengths = np.array([b.length for b in bones])
+    modes = tuple(obj.pose.bones[n].rotation_mode for n in names)
+    return ArmatureRest(names, parents, mats, lengths, modes)
+
+
+def bone_path(name: str, prop: str) -> str:
+    import bpy
+
+    return f'pose.bones["{bpy.utils.escape_identifier(name)}"].{prop}'
+
+
+def _evaluate(fcs: dict, path: str, width: int, frames: np.ndarray, default) -> np.ndarray:
+    out = np.empty((len(frames), width))
+    for i in range(width):
+        fc = fcs.get((path, i))
+        if fc is None:
+            out[:, i] = default[i]
+        else:
+            out[:, i] = [fc.evaluate(f) for f in frames]
+    return out
+
+
+def key_frames(obj, action, slot, bones: list[str], hips: str) -> np.ndarray:
+    """Sorted frames holding a key on the rotation of ``bones`` or the location of ``hips``."""
+    fcs = action_io.curve_map(action, slot)
+    found = [np.empty(0)]
+    for name in bones:
+        pb = obj.pose.bones[name]
+        paths = [bone_path(name, rotation_property(pb.rotation_mode))]
+        if name == hips:
+            paths.append(bone_path(name, "location"))
+        for (path, _), fc in fcs.items():
+            if path in paths:
+                found.append(action_io.key_frames(fc))
+    frames = np.unique(np.round(np.concatenate(found), 3))
+    return frames
+
+
+def object_matrices(obj, fcs: dict, frames: np.ndarray) -> np.ndarray:
+    """The armature object's world matrix at each frame [T, 4, 4]."""
+    mode = obj.rotation_mode
+    rot_prop = rotation_property(mode)
+    animated = any(p in ("location", "scale", rot_prop) for p, _ in fcs)
+    if not animated:
+        return np.broadcast_to(np.array(obj.matrix_world), (len(frames), 4, 4)).copy()
+    loc = _evaluate(fcs, "location", 3, frames, obj.location)
+    scale = _evaluate(fcs, "scale", 3, frames, obj.scale)
+    current = getattr(obj, rot_prop)
+    rot = _evaluate(fcs, rot_prop, channel_count(mode), frames, current)
+    basis = np.zeros((len(frames), 4, 4))
+    basis[:, :3, :3] = matrix_from_quat(quat_from_channels(mode, rot)) * scale[:, None, :]
+    basis[:, :3, 3] = loc
+    basis[:, 3, 3] = 1.0
+    parent = np.array(obj.parent.matrix_world) if obj.parent else np.eye(4)
+    return parent @ np.array(obj.matrix_parent_inverse) @ basis
+
+
+def pose_samples(obj, action, slot, frames: np.ndarray, rest: ArmatureRest,
+                 bones: list[int] | None = None, loc_bones: list[int] | None = None
+                 ) -> PoseSamples:
+    """Pose rotations and locations at ``frames`` from the F-curves of ``action`` (``slot``).
+    Only ``bones`` (indices; all when None) are evaluated for rotation and ``loc_bones`` for
+    location; the others keep their current pose values."""
+    fcs = action_io.curve_map(action, slot)
+    frames = np.asarray(frames, dtype=np.float64)
+    n, t = len(rest.names), len(frames)
+    basis = np.empty((t, n, 4))
+    loc = np.empty((t, n, 3))
+    rot_set = set(range(n)) if bones is None else set(bones)
+    loc_set = set(range(n)) if loc_bones is None else set(loc_bones)
+    for j, name in enumerate(rest.names):
+        pb = obj.pose.bones[name]
+        mode = pb.rotation_mode
+        prop = rotation_property(mode)
+        current = getattr(pb, prop)
+        if j in rot_set:
+            values = _evaluate(fcs, bone_path(name, prop), channel_count(mode), frames, current)
+        else:
+            values = np.broadcast_to(np.array(current), (t, channel_count(mode)))
+        basis[:, j] = quat_from_channels(mode, values)
+        if j in loc_set:
+            loc[:, j] = _evaluate(fcs, bone_path(name, "location"), 3, frames, pb.location)
+        else:
+            loc[:, j] = np.array(pb.location)
+    return PoseSamples(frames, basis, loc, object_matrices(obj, fcs, frames))

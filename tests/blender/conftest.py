@@ -1,0 +1,34 @@
+"""Blender tests run in the bpy module: a private user folder, the add-on registered once, and
+a factory-fresh empty scene around each test. Without bpy these tests error (never skip)."""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="pib-blender-user-")
+
+import bpy  # noqa: E402  (an ImportError here is an error on purpose: CI installs bpy)
+import pytest  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+for p in (ROOT, ROOT / "tests"):
+    if str(p) not in sys.path:
+        sys.path.insert(0, str(p))
+
+
+@pytest.fixture(scope="session", autouse=True)
+def registered_addon():
+    import blender_addon
+
+    blender_addon.register()
+    yield
+    blender_addon.unregister()
+
+
+@pytest.fixture(autouse=True)
+def empty_scene():
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    yield
