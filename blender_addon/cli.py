@@ -24,6 +24,12 @@ def _parser() -> argparse.ArgumentParser:
     ib.add_argument("input", type=Path, help="input BVH")
     ib.add_argument("--out", type=Path, required=True, help="output BVH")
     ib.add_argument("--interval", type=float, default=1.0, help="seconds between keys (1.0)")
+    ib.add_argument("--mode", choices=("physics", "kinematic"), default="physics",
+                    help="physics (default): simulate between the keys; kinematic: a learned "
+                         "kinematic in-betweener, no physics (an instant preview)")
+    ib.add_argument("--kinematic-model", type=Path, default=None, metavar="FILE",
+                    help="ONNX kinematic model for --mode kinematic; default: the bundled "
+                         "blender_addon/assets/kinematic.onnx")
     ib.add_argument("--policy", default=None,
                     help="ONNX policy; default: the bundled policy if there is one, else the "
                          "non-learned key tracker; 'none' forces the key tracker")
@@ -44,7 +50,46 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def run_kinematic_cli(args: argparse.Namespace) -> int:
+    from .core.bvh import write_bvh
+    from .core.clip import bvh_from_canonical, load_bvh_clip
+    from .core.keyframes import keys_every
+    from .core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel, KinematicModelError
+
+    physics_only = [name for name, used in (("--push", args.push),
+                                            ("--random-pushes", args.random_pushes is not None),
+                                            ("--assist", args.assist != 0.0),
+                                            ("--policy", args.policy is not None)) if used]
+    if physics_only:
+        raise ValueError(f"{', '.join(physics_only)} only apply to --mode physics; the "
+                         "kinematic mode simulates nothing")
+    path = args.kinematic_model or DEFAULT_KINEMATIC_FILE
+    if args.kinematic_model is None and not path.is_file():
+        raise KinematicModelError(f"--mode kinematic needs a model file: the bundled {path} is "
+                                  "missing; pass --kinematic-model FILE")
+    model = KinematicModel(path)
+    loaded = load_bvh_clip(args.input, rig=args.rig)
+    keys = keys_every(loaded.clip, args.interval)
+    result = model.inbetween(keys, out_fps=loaded.clip.fps)
+    out = bvh_from_canonical(loaded, result.clip)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_bvh(out, args.out)
+    for w in result.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.count} keys; "
+          f"{model.name} (kinematic, no physics); {result.model_time_s:.3f} s")
+    if args.report:
+        args.report.write_text(json.dumps({
+            "input": str(args.input), "output": str(args.out), "interval_s": args.interval,
+            "mode": "kinematic", "controller": model.name, "model_time_s": result.model_time_s,
+            "warnings": result.warnings, "contact_joints": list(result.contact_joints),
+            "contact": np.round(result.contact, 3).tolist()}, indent=1))
+    return 0
+
+
 def run_inbetween_cli(args: argparse.Namespace) -> int:
+    if args.mode == "kinematic":
+        return run_kinematic_cli(args)
     from .core.bvh import write_bvh
     from .core.clip import bvh_from_canonical, load_bvh_clip
     from .core.controllers import KeyTracker, OnnxPolicy

@@ -127,7 +127,9 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
         t_next = (np.arange(steps) + 1.0) / CONTROL_HZ
         _, base_rot = sim_keys.interpolate(t_next)
         base_ctrl_all = sim.actuators.ctrl_from_pose(base_rot)  # [steps, nu]
-        cur_all, nxt_all, tta_all = sim_keys.window(t_next - 1.0 / CONTROL_HZ)
+        # the key window at each step's start time; the nudge keeps a step that falls on a key
+        # in that key's window despite rounding (t_next - 1/30 can land 1 ulp before it)
+        cur_all, nxt_all, tta_all = sim_keys.window(np.arange(steps) / CONTROL_HZ + 1e-9)
         needs_obs = getattr(controller, "observation", None) is not None
         obs = np.zeros((1, 0), dtype=np.float32)
         for s in range(steps):
