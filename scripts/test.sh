@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
-# The whole test suite: lint, then pytest with the real bpy wheel, MuJoCo and ONNX Runtime.
+# The whole test suite: lint, then pytest with the real bpy wheel, MuJoCo and ONNX Runtime
+# (core, CLI, Blender add-on), then the trainer's tests in a venv with torch and rsl_rl.
+# Extra arguments go to both pytest runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/_venv.sh .venv-test -e ".[test,blender]"
-.venv-test/bin/ruff check blender_addon trainer tests
-.venv-test/bin/python -m pytest -q "$@"
+.venv-test/bin/ruff check blender_addon trainer tests scripts
+.venv-test/bin/python -m pytest -q --ignore=tests/trainer "$@"
+source scripts/_venv.sh .venv-train -e ".[test,trainer]"
+.venv-train/bin/python -m pytest -q tests/trainer "$@"

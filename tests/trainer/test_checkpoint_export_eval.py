@@ -1,0 +1,134 @@
+"""Checkpoints (weights-only, exact resume, corrupt files), the ONNX export (parity, contract,
+rejection of mismatched specs) and ``evaluate`` (metrics.json fields, Figure 3)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import onnx
+import pytest
+import torch
+from trainer_helpers import WALK, run_cli, train_tiny
+
+from blender_addon.core.contract import INPUT_NAME, METADATA_KEY, OUTPUT_NAME, PolicyError
+from blender_addon.core.controllers import OnnxPolicy
+from blender_addon.core.defaults import default_humanoid, expected_spec
+from blender_addon.core.observation import OBS_LAYOUT
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """3 iterations of the tiny config with a checkpoint after the 2nd."""
+    out = tmp_path_factory.mktemp("run")
+    trainer, history = train_tiny(out, 3, run={"save_interval": 2})
+    return out, history
+
+
+@pytest.fixture(scope="module")
+def policy(run, tmp_path_factory):
+    from trainer.export import export_checkpoint
+
+    path = tmp_path_factory.mktemp("policy") / "policy.onnx"
+    return path, export_checkpoint(run[0] / "last.pt", path)
+
+
+def test_checkpoints_load_with_weights_only(run):
+    state = torch.load(run[0] / "model_2.pt", weights_only=True)
+    assert state["iteration"] == 2 and state["format"] == "physics_inbetween.trainer/1"
+    assert "obs_normalizer._mean" in state["actor"] and state["env"]["sim_state"].ndim == 2
+    assert (run[0] / "model_3.pt").is_file() and (run[0] / "last.pt").is_file()
+
+
+def test_resume_gives_the_same_next_iteration_losses(run, tmp_path):
+    from trainer.config import load_config
+    from trainer.runner import Trainer, make_env
+
+    out, history = run
+    cfg = load_config(out / "tiny.toml")
+    env = make_env(cfg)
+    trainer = Trainer(env, cfg, tmp_path / "resumed", quiet=True)
+    assert trainer.resume(out / "model_2.pt")  # episodes in flight restored exactly
+    assert trainer.current_learning_iteration == 2
+    row = trainer.learn(1)[-1]
+    env.close()
+    want = history[2]
+    assert row["iteration"] == want["iteration"] == 3
+    for key in ("loss_value", "loss_surrogate", "loss_entropy", "mean_step_reward"):
+        assert row[key] == pytest.approx(want[key], rel=1e-4, abs=1e-7), key
+
+
+def test_corrupt_checkpoint_is_a_clear_error(tmp_path, run):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes((run[0] / "last.pt").read_bytes()[:5000])  # truncated
+    r = run_cli("export", str(bad), "--out", str(tmp_path / "p.onnx"))
+    assert r.returncode == 2 and "corrupt or not a trainer checkpoint" in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and not (tmp_path / "p.onnx").exists()
+    r = run_cli("train", "--resume", str(bad), "--out", str(tmp_path / "r"))
+    assert r.returncode == 2 and "corrupt" in r.stderr
+
+
+def test_export_matches_torch_on_real_observations_and_loads_in_the_core(policy, run):
+    from trainer.checkpoint import load_checkpoint
+    from trainer.export import actor_from_checkpoint
+
+    path, info = policy
+    assert info["parity_max_abs"] <= 1e-4 and info["batch"] >= 8
+    model = onnx.load(path)
+    onnx.checker.check_model(model)
+    assert [i.name for i in model.graph.input] == [INPUT_NAME]
+    assert [o.name for o in model.graph.output] == [OUTPUT_NAME]
+    ctrl = OnnxPolicy(path, expected_spec(default_humanoid()))  # validates the spec
+    assert ctrl.spec.action_mode == "residual" and ctrl.spec.observation == "keys"
+    state = load_checkpoint(run[0] / "last.pt")
+    obs = state["env"]["obs_policy"].numpy()
+    _, torch_actor = actor_from_checkpoint(state)
+    with torch.no_grad():
+        want = torch_actor(torch.from_numpy(obs)).numpy()
+    base = np.zeros((len(obs), want.shape[1]))
+    assert np.max(np.abs(ctrl.act(obs, base) - want)) <= 1e-4  # action_scale 1, residual
+
+
+def _with_spec(src, dst, **changes):
+    from blender_addon.core.contract import PolicySpec
+
+    model = onnx.load(src)
+    meta = {p.key: p.value for p in model.metadata_props}
+    spec = PolicySpec.from_json(meta[METADATA_KEY])
+    raw = json.loads(spec.to_json())
+    raw.update(changes)
+    del model.metadata_props[:]
+    onnx.helper.set_model_props(model, {METADATA_KEY: json.dumps(raw)})
+    onnx.save(model, dst)
+    return dst
+
+
+def test_exported_policy_with_a_mismatched_spec_is_rejected(policy, tmp_path):
+    path, _ = policy
+    other = _with_spec(path, tmp_path / "other_humanoid.onnx", humanoid_hash="0123456789abcdef")
+    with pytest.raises(PolicyError, match="trained for humanoid 0123456789abcdef"):
+        OnnxPolicy(other, expected_spec(default_humanoid()))
+    bigger = expected_spec(default_humanoid(), obs_layout=OBS_LAYOUT + (("extra", 3),))
+    with pytest.raises(PolicyError, match="observation v1 with 598 values, this build builds "
+                                          "v1 with 601"):
+        OnnxPolicy(path, bigger)
+
+
+def test_evaluate_writes_metrics_and_figure3(policy, tmp_path):
+    path, _ = policy
+    r = run_cli("evaluate", "--policy", str(path), "--data", str(WALK), "--interval", "1.0",
+                "--pushes", "random:3", "--out", str(tmp_path / "ev"))
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "ev" / "metrics.json").read_text())
+    fields = {"fall_rate", "key_mpjpe_m", "key_root_error_m", "inbetween_mpjpe_m",
+              "mean_reward", "penetration_mean_mm", "float_mean_mm", "foot_skate_mm_per_frame",
+              "jerk_m_per_s3", "wall_time_s", "mocap_foot_skate_mm_per_frame"}
+    for role in ("policy", "baseline"):
+        agg = m[role]["aggregate"]
+        assert fields <= set(agg) and agg["clips"] == 1
+        assert all(np.isfinite(agg[f]) for f in fields)
+        assert len(m[role]["figure3_reward_by_phase"]) == 30
+        assert 0.0 <= agg["mean_reward"] <= 1.0
+    assert m["controllers"]["baseline"].startswith("key-tracker")
+    png = (tmp_path / "ev" / "figure3.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000

@@ -1,0 +1,115 @@
+"""The training environment agrees with the engine, reports time-outs, restores exactly; the
+actor's encoder reads only the keyframe part of the observation."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from trainer_helpers import tiny_config
+
+from blender_addon.core.keyframes import Keyframes
+from blender_addon.core.observation import OBS_DIM, build_observation
+from blender_addon.core.reward import imitation_reward
+from blender_addon.core.rotations import quat_normalize
+from trainer.config import load_config
+from trainer.runner import make_env
+
+
+@pytest.fixture(scope="module")
+def cfg(tmp_path_factory):
+    path = tiny_config(tmp_path_factory.mktemp("env") / "tiny.toml",
+                       env={"num_envs": 6, "threads": 1, "key_interval_s": [0.5, 1.5]})
+    return load_config(path)
+
+
+def _engine_keys(env, i: int) -> Keyframes:
+    """The keys the engine would get for env i's episode: every K frames from its start."""
+    b, f0, K = env.bank, int(env.f0[i]), int(env.K[i])
+    last = int(b.start[env.clip[i]] + b.length[env.clip[i]] - 1)
+    frames = np.arange(f0, last + 1, K)
+    return Keyframes((frames - f0) / 30.0, b.root_pos_m[frames],
+                     quat_normalize(b.local_quat_wxyz[frames]), _skeleton())
+
+
+def _skeleton():
+    from blender_addon.core.defaults import default_humanoid
+
+    return default_humanoid().skeleton
+
+
+def test_env_pd_base_and_observation_match_the_engine(cfg):
+    env = make_env(cfg)
+    assert len(set(env.K.tolist())) > 1  # intervals drawn per episode
+    for s in (0, 1, int(env.K.min()) - 1, int(env.K.min()), int(env.K.min()) + 3):
+        env.k[:] = s
+        base = env.base_ctrl()
+        obs = env._observations()["policy"].numpy()
+        for i in range(env.num_envs):
+            keys = _engine_keys(env, i)
+            _, rot = keys.interpolate(np.array([(s + 1) / 30.0]))
+            assert np.allclose(base[i], env.sim.actuators.ctrl_from_pose(rot)[0], atol=1e-9)
+            cur, nxt, tta = keys.window(np.array([s / 30.0 + 1e-9]))
+            feats = env.feats.take(np.array([i]))
+            want = build_observation(feats, keys.root_pos_m[cur], keys.local_quat_wxyz[cur],
+                                     keys.root_pos_m[nxt], keys.local_quat_wxyz[nxt], tta)
+            assert np.allclose(obs[i], want[0], atol=1e-5)
+    env.close()
+
+
+def test_reference_scores_one_against_itself(cfg):
+    env = make_env(cfg)
+    f = env.bank.features
+    assert np.allclose(imitation_reward(f, f).total, 1.0)
+    env.close()
+
+
+def test_time_outs_are_reported_for_bootstrapping(cfg):
+    env = make_env(replace(cfg, env=replace(cfg.env, observation="tracking")))
+    env.end[:] = 2  # every episode's last key after two steps
+    zero = torch.zeros(env.num_envs, env.num_actions)
+    _, _, done, extras = env.step(zero)
+    assert not done.any() and not extras["time_outs"].any()
+    _, _, done, extras = env.step(zero)
+    assert done.all() and extras["time_outs"].all()
+    assert (env.k == 0).all()  # reset to new episodes
+    env.close()
+
+
+def test_env_state_restores_episodes_exactly(cfg):
+    torch.manual_seed(0)
+    actions = [0.05 * torch.randn(cfg.env.num_envs, 42) for _ in range(8)]
+    a = make_env(cfg)
+    for act in actions[:4]:
+        a.step(act)
+    state = a.state_dict()
+    want = [a.step(act) for act in actions[4:]]
+    b = make_env(replace(cfg, run=replace(cfg.run, seed=99)))
+    assert b.load_state_dict(state)
+    for act, (obs_a, rew_a, done_a, _) in zip(actions[4:], want):
+        obs_b, rew_b, done_b, _ = b.step(act)
+        assert torch.equal(rew_a, rew_b) and torch.equal(done_a, done_b)
+        assert torch.equal(obs_a["policy"], obs_b["policy"])
+    a.close()
+    b.close()
+
+
+def test_encoder_reads_only_the_keyframe_part(cfg):
+    from trainer.export import build_actor
+    from trainer.model import SIM_FIELDS, layout_indices
+
+    actor = build_actor(cfg, 42)
+    net = actor.mlp
+    torch.manual_seed(1)
+    x = torch.randn(4, OBS_DIM)
+    sim_cols = layout_indices(SIM_FIELDS)
+    key_cols = [c for c in range(OBS_DIM) if c not in set(sim_cols)]
+    y = x.clone()
+    y[:, sim_cols] += 1.0
+    assert torch.equal(net.encode(x), net.encode(y))
+    assert not torch.allclose(net(x), net(y))
+    y = x.clone()
+    y[:, key_cols] += 1.0
+    assert not torch.allclose(net.encode(x), net.encode(y))

@@ -1,0 +1,7 @@
+"""``python -m trainer``: see ``trainer/cli.py``."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,79 @@
+"""``trainer bench``: training throughput beside the pure physics rate, measured in one run.
+
+Figures, all in control steps per second over all characters of this process:
+``full_loop`` (collection with the policy in the loop + the PPO update, as ``train`` runs),
+``collection`` (the same without the update), ``env_only`` (``env.step`` with zero actions, no
+policy), ``physics_only`` (``BatchSim.step`` alone on the same characters, threads and kind of
+states: reference-initialised episodes of 1 s tracking the keys).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from blender_addon.core.bench import DEMO_CLIP
+
+from .config import TrainConfig, load_config
+from .runner import Trainer, make_env, physics_threads
+
+DEFAULT_CONFIG = os.path.join(os.path.dirname(__file__), "configs", "default.toml")
+
+
+def _physics_rate(env, seconds: float) -> float:
+    steps, busy = 0, 0.0
+    while busy < seconds:
+        env._reset_envs(np.arange(env.num_envs))
+        for _ in range(30):
+            ctrl = env.base_ctrl()
+            t0 = time.perf_counter()
+            env.sim.step(ctrl)
+            busy += time.perf_counter() - t0
+            env.k += 1
+            steps += 1
+    return steps * env.num_envs / busy
+
+
+def _env_rate(env, seconds: float) -> float:
+    zero = torch.zeros(env.num_envs, env.num_actions)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        env.step(zero)
+        steps += 1
+    return steps * env.num_envs / (time.perf_counter() - t0)
+
+
+def run_bench(config: str | None = None, iterations: int = 4, num_envs: int = 0,
+              seconds: float = 3.0) -> dict:
+    cfg: TrainConfig = load_config(config or DEFAULT_CONFIG)
+    if config is None or not os.path.exists(cfg.env.data):
+        cfg = replace(cfg, env=replace(cfg.env, data=str(DEMO_CLIP), split="", clips=()))
+    if num_envs:
+        cfg = replace(cfg, env=replace(cfg.env, num_envs=num_envs))
+    cfg = replace(cfg, run=replace(cfg.run, tensorboard=False))
+    env = make_env(cfg)
+    trainer = Trainer(env, cfg, None, quiet=True)
+    trainer.learn(1)  # warm-up: allocations, first-touch memory
+    rows = trainer.learn(iterations)[-iterations:]
+    steps = sum(r["steps"] for r in rows)
+    collect = sum(r["collect_s"] for r in rows)
+    learn = sum(r["learn_s"] for r in rows)
+    env_only = _env_rate(env, seconds)
+    physics = _physics_rate(env, seconds)
+    full = steps / (collect + learn)
+    env.close()
+    return {
+        "num_envs": cfg.env.num_envs, "physics_threads": physics_threads(cfg),
+        "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
+        "batch_per_iteration": steps // iterations,
+        "ppo": f"{cfg.ppo.num_learning_epochs} epochs x {cfg.ppo.num_mini_batches} minibatches",
+        "full_loop_steps_per_s": round(full), "collection_steps_per_s": round(steps / collect),
+        "env_only_steps_per_s": round(env_only), "physics_only_steps_per_s": round(physics),
+        "full_loop_over_physics": round(full / physics, 3),
+        "update_share_of_wall_time": round(learn / (collect + learn), 3),
+        "steps_per_hour_millions": round(full * 3600 / 1e6, 2),
+    }

@@ -1,0 +1,219 @@
+"""``python -m trainer {prepare,split,train,export,evaluate,bench}``: thin adapters.
+
+Exit codes: 0 success; 2 bad input (one line on stderr: empty data folder, unmappable rig,
+corrupt checkpoint, config typo, mismatched policy, ...); 3 the simulation blew up (evaluate);
+130 interrupted (train saves ``interrupted.pt`` first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+CONFIGS = Path(__file__).resolve().parent / "configs"
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m trainer", description="Train, export and "
+                                "evaluate Physics In-between policies (PPO with rsl_rl).",
+                                epilog="python -m trainer kinematic --help: the learned "
+                                "kinematic in-betweener (issue 7).")
+    sub = p.add_subparsers(dest="command", required=True)
+    pr = sub.add_parser("prepare", help="retarget a folder of BVH clips onto the default "
+                        "humanoid once and cache them (.npz)")
+    pr.add_argument("data_dir", type=Path, help="folder of .bvh files")
+    pr.add_argument("--rig", default="auto", help="auto or a preset: bandai, lafan1, "
+                    "cmu_cgspeed, cmu_fbx, mixamo")
+    pr.add_argument("--out", type=Path, required=True, help="cache file to write (.npz)")
+    pr.add_argument("--split-out", type=Path, default=None,
+                    help="also write the train/validation split of the clips here (.json)")
+    sp = sub.add_parser("split", help="write the train/validation split (by take id within "
+                        "each content+style) of a cache or BVH folder")
+    sp.add_argument("data", help="cache (.npz) or folder of .bvh files")
+    sp.add_argument("--out", type=Path, required=True, help="split file to write (.json)")
+    tr = sub.add_parser("train", help="PPO training (checkpoints, TensorBoard logs)")
+    tr.add_argument("--config", type=Path, default=None, help="TOML config (default: "
+                    "trainer/configs/default.toml, or the checkpoint's with --resume)")
+    tr.add_argument("--resume", type=Path, default=None, metavar="CKPT",
+                    help="continue from this checkpoint (iteration, optimiser, normaliser, "
+                         "random state, episodes)")
+    tr.add_argument("--out", type=Path, default=None, metavar="RUN_DIR",
+                    help="run folder (default: the config's run.out_dir)")
+    tr.add_argument("--iterations", type=int, default=None,
+                    help="iterations in this call (default: up to run.max_iterations)")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar or lines")
+    ex = sub.add_parser("export", help="export a checkpoint's actor to ONNX (normaliser "
+                        "inside, deterministic action, PolicySpec in the metadata)")
+    ex.add_argument("checkpoint", type=Path)
+    ex.add_argument("--out", type=Path, required=True, help="policy file to write (.onnx)")
+    ev = sub.add_parser("evaluate", help="in-between clips with the engine; metrics.json and "
+                        "plots (Figure 3: reward over normalised time between keys)")
+    ev.add_argument("--policy", required=True, help="ONNX policy file, or 'baseline' (the "
+                    "non-learned key tracker)")
+    ev.add_argument("--data", required=True, help="cache (.npz), folder of .bvh, or one .bvh")
+    ev.add_argument("--interval", type=float, default=1.0, help="seconds between keys (1.0)")
+    ev.add_argument("--pushes", default=None, metavar="SPEC", help="'none', 'random:SEED' "
+                    "(150–300 N on the chest, 0.2 s, every 2–4 s) or push specs joined by ';' "
+                    "(TIME_S:BODY:DX,DY,DZ:NEWTONS[:DURATION_S])")
+    ev.add_argument("--baseline", default="tracker", help="comparison: 'tracker' (key "
+                    "tracker), a tracking-policy ONNX file (fed interpolated keys), or 'none'")
+    ev.add_argument("--split", default="", help="evaluate only this split file's validation "
+                    "clips")
+    ev.add_argument("--max-clips", type=int, default=0, help="at most this many clips")
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--out", type=Path, required=True, metavar="RESULTS_DIR")
+    be = sub.add_parser("bench", help="full training loop steps/s beside the physics-only rate")
+    be.add_argument("--json", action="store_true", help="print JSON")
+    be.add_argument("--config", default=None, help="config (default: default.toml's models "
+                    "and PPO on the bundled clip)")
+    be.add_argument("--num-envs", type=int, default=0, help="override env.num_envs")
+    be.add_argument("--iterations", type=int, default=4, help="timed PPO iterations")
+    return p
+
+
+def _progress(desc: str):
+    from tqdm import tqdm
+
+    return lambda items: tqdm(items, desc=desc, unit="clip", leave=False)
+
+
+def cmd_prepare(args) -> int:
+    from .data import make_split, retarget_folder, save_cache
+
+    clips = retarget_folder(args.data_dir, args.rig, progress=_progress("retarget"))
+    save_cache(clips, args.out)
+    print(f"{args.out}: {len(clips)} clips, {clips.total_frames()} frames at 30 fps; "
+          f"{len(clips.skipped)} skipped")
+    for name, why in clips.skipped:
+        print(f"  skipped {name}: {why}")
+    if args.split_out:
+        _write_split(make_split(clips.names), args.split_out)
+    return 0
+
+
+def _write_split(split: dict, out: Path) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(split, indent=1) + "\n")
+    print(f"{out}: {len(split['training'])} training, {len(split['validation'])} validation "
+          "clips")
+
+
+def cmd_split(args) -> int:
+    from .data import load_clips, make_split
+
+    source = Path(args.data)
+    if source.is_dir():
+        names = sorted(p.stem for p in source.iterdir() if p.suffix.lower() == ".bvh")
+    else:
+        names = list(load_clips(source).names)
+    _write_split(make_split(names), args.out)
+    return 0
+
+
+def cmd_train(args) -> int:
+    import torch
+
+    from .checkpoint import load_checkpoint
+    from .config import config_from_dict, load_config
+    from .runner import Trainer, make_env, world
+
+    rank, size = world()
+    if args.config is None and args.resume is not None:
+        cfg = config_from_dict(load_checkpoint(args.resume)["config"])
+    else:
+        cfg = load_config(args.config or CONFIGS / "default.toml")
+    run_dir = args.out or Path(cfg.run.out_dir)
+    quiet = args.quiet or rank != 0
+    env = make_env(cfg, None if quiet else _progress("retarget"))
+    trainer = Trainer(env, cfg, run_dir, quiet=quiet)
+    if args.resume is not None:
+        exact = trainer.resume(args.resume)
+        if not quiet:
+            print(f"resumed {args.resume} at iteration {trainer.current_learning_iteration}"
+                  f"{'' if exact else ' (fresh episodes: other envs or data)'}")
+    todo = args.iterations
+    if todo is None:
+        todo = max(0, cfg.run.max_iterations - trainer.current_learning_iteration)
+    if not quiet:
+        print(f"training {todo} iterations of {cfg.ppo.num_steps_per_env} x "
+              f"{cfg.env.num_envs} x {size} steps on {env.bank.num_frames} frames "
+              f"({len(env.bank.names)} clips) -> {run_dir}")
+    try:
+        trainer.learn(todo)
+    except KeyboardInterrupt:
+        if rank == 0:
+            print(f"interrupted; saved {run_dir / 'interrupted.pt'}", file=sys.stderr)
+        return 130
+    finally:
+        env.close()
+        if torch.distributed.is_initialized():
+            torch.distributed.destroy_process_group()
+    if not quiet:
+        print(f"done at iteration {trainer.current_learning_iteration}: {run_dir / 'last.pt'}")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from .export import export_checkpoint
+
+    r = export_checkpoint(args.checkpoint, args.out)
+    print(f"{r['path']}: {r['spec'].summary()}; ONNX Runtime vs torch max |diff| "
+          f"{r['parity_max_abs']:.2e} on {r['batch']} real observations")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from .evaluate import evaluate
+
+    m = evaluate(args.policy, args.data, args.out, args.interval, args.pushes, args.baseline,
+                 args.split, args.max_clips, args.seed, progress=_progress("evaluate"))
+    for role in ("policy", "baseline"):
+        if role in m:
+            a = m[role]["aggregate"]
+            print(f"{role:>8} ({m['controllers'][role]}): {a['clips']} clips, falls "
+                  f"{100 * a['fall_rate']:.0f} %, key MPJPE {100 * a['key_mpjpe_m']:.1f} cm, "
+                  f"in-between MPJPE {100 * a['inbetween_mpjpe_m']:.1f} cm, reward "
+                  f"{a['mean_reward']:.3f}")
+    print(f"wrote {args.out / 'metrics.json'} and {len(m['plots'])} plots")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    figures = run_bench(args.config, args.iterations, args.num_envs)
+    print(json.dumps(figures, indent=1) if args.json else
+          "\n".join(f"{k}: {v}" for k, v in figures.items()))
+    return 0
+
+
+COMMANDS = {"prepare": cmd_prepare, "split": cmd_split, "train": cmd_train,
+            "export": cmd_export, "evaluate": cmd_evaluate, "bench": cmd_bench}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["kinematic"]:  # issue 7's learned kinematic in-betweener has its own CLI
+        from .kinematic.cli import main as kinematic_main
+
+        return kinematic_main(argv[1:], prog="python -m trainer kinematic")
+    args = _parser().parse_args(argv)
+    from blender_addon.core.bvh import BvhError
+    from blender_addon.core.contract import PolicyError
+    from blender_addon.core.keyframes import KeyframeError
+    from blender_addon.core.rig_names import RigMappingError
+    from blender_addon.core.sim import SimulationBlowUp
+
+    from .errors import TrainerInputError
+
+    try:
+        return COMMANDS[args.command](args)
+    except SimulationBlowUp as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 3
+    except (TrainerInputError, BvhError, RigMappingError, KeyframeError, PolicyError,
+            ValueError, OSError) as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2

@@ -1,0 +1,123 @@
+"""``trainer evaluate``: run the core's in-between engine over clips, write metrics and plots.
+
+Keys every ``interval`` seconds are taken from each clip; the policy (an exported ONNX file, or
+"baseline": the core's non-learned key tracker) in-betweens them, and so does the comparison
+baseline (the key tracker, or a trained tracking policy). A controller whose spec says
+``observation = "tracking"`` is fed the keys' linear/slerp interpolation as dense keys (it was
+trained on dense reference frames), as the paper's baseline. Writes ``metrics.json`` (per clip
+and aggregated, for the policy and the baseline) and PNG plots, among them ``figure3.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from blender_addon.core.clip import CanonicalClip
+from blender_addon.core.controllers import KeyTracker, OnnxPolicy
+from blender_addon.core.defaults import default_humanoid, expected_spec
+from blender_addon.core.engine import inbetween
+from blender_addon.core.keyframes import Keyframes, keys_every
+from blender_addon.core.kinematics import QposLayout
+
+from .data import ClipSet, load_clips, read_split
+from .metrics import aggregate, binned_curve, clip_metrics, phase_of_frames
+
+
+def make_controller(which: str):
+    """"baseline"/"tracker": the key tracker; otherwise an ONNX policy file (validated)."""
+    if which in ("baseline", "tracker"):
+        return KeyTracker()
+    return OnnxPolicy(which, expected_spec(default_humanoid()))
+
+
+def dense_keys(keys: Keyframes, fps: float = 30.0) -> Keyframes:
+    """The keys' interpolation at every frame, as keys (what a tracking policy is fed)."""
+    frames = int(round(keys.duration_s * fps))
+    t = keys.times_s[0] + np.arange(frames + 1) / fps
+    root, rot = keys.interpolate(t)
+    return Keyframes(t, root, rot, keys.skeleton)
+
+
+def parse_pushes(spec: str | None):
+    """(pushes, random seed): "none", "random:SEED", or push specs joined by ';'."""
+    if not spec or spec == "none":
+        return [], None
+    if spec.startswith("random"):
+        _, _, seed = spec.partition(":")
+        try:
+            return [], int(seed or 0)
+        except ValueError:
+            raise ValueError(f"--pushes {spec!r}: expected random:SEED with an integer SEED"
+                             ) from None
+    from blender_addon.cli_args import parse_push
+
+    return [parse_push(s) for s in spec.split(";") if s.strip()], None
+
+
+def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, model, layout):
+    humanoid = default_humanoid()
+    clip = CanonicalClip(root, rot, 30.0, humanoid.skeleton, name)
+    keys = keys_every(clip, interval_s)
+    key_frames = np.round(keys.times_s * 30).astype(int)
+    engine_keys = dense_keys(keys) if controller.observation == "tracking" else keys
+    t0 = time.perf_counter()
+    res = inbetween(engine_keys, controller=controller, humanoid=humanoid, pushes=pushes,
+                    random_push_seed=push_seed, seed=seed)
+    wall = time.perf_counter() - t0
+    sim = res.sim_clip
+    n = sim.num_frames
+    slerp_root, slerp_rot = keys.interpolate(np.arange(n) / 30.0)
+    figures, reward = clip_metrics(humanoid.skeleton, model, layout, key_frames,
+                                   sim.root_pos_m, sim.local_quat_wxyz, root[:n], rot[:n],
+                                   slerp_root, slerp_rot)
+    rep = res.report
+    figures.update(clip=name, fell=rep.fell, fall_time_s=rep.fall_times_s[0] if rep.fell else None,
+                   wall_time_s=wall, realtime_factor=(n - 1) / 30.0 / max(wall, 1e-9))
+    return figures, reward, phase_of_frames(key_frames, n)
+
+
+def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
+             pushes: str | None = None, baseline: str = "tracker", split: str = "",
+             max_clips: int = 0, seed: int = 0, progress=None) -> dict:
+    clips: ClipSet = load_clips(data)
+    if split:
+        wanted = [n for n in read_split(split)["validation"] if n in set(clips.names)]
+        clips = clips.select(wanted)
+    if max_clips:
+        clips = clips.select(clips.names[:max_clips])
+    push_list, push_seed = parse_pushes(pushes)
+    runs = {"policy": make_controller(policy)}
+    if policy not in ("baseline", "tracker") and baseline != "none":
+        runs["baseline"] = make_controller(baseline)
+    humanoid = default_humanoid()
+    model = humanoid.compile()
+    layout = QposLayout.of(humanoid, model)
+    results = {}
+    work = [(role, i) for role in runs for i in range(len(clips))]
+    for role, i in (progress(work) if progress else work):
+        fig, reward, phase = run_clip(clips.names[i], clips.root_pos_m[i],
+                                      clips.local_quat_wxyz[i], runs[role], interval_s,
+                                      push_list, push_seed, seed, model, layout)
+        r = results.setdefault(role, {"per_clip": [], "reward": [], "phase": []})
+        r["per_clip"].append(fig)
+        r["reward"].append(reward)
+        r["phase"].append(phase)
+    metrics = {"policy": policy, "baseline": baseline if "baseline" in runs else None,
+               "controllers": {role: runs[role].name for role in runs},
+               "interval_s": interval_s, "pushes": pushes or "none", "seed": seed,
+               "data": str(data), "split": split or None}
+    for role, r in results.items():
+        phase, reward = np.concatenate(r["phase"]), np.concatenate(r["reward"])
+        metrics[role] = {"aggregate": aggregate(r["per_clip"]), "per_clip": r["per_clip"],
+                         "figure3_reward_by_phase": binned_curve(phase, reward)}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    from .plots import write_plots
+
+    metrics["plots"] = write_plots(metrics, results, out)
+    return metrics

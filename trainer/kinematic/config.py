@@ -1,0 +1,80 @@
+"""Configuration of the kinematic in-betweener: frozen dataclasses, a docstring per field.
+
+The defaults are the shipped model's. No torch here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    hidden: int = 448
+    """Width of the MLP's hidden layers."""
+    layers: int = 3
+    """Number of hidden layers."""
+    modes: int = 12
+    """Sine modes sin(k·pi·tau), k = 1..modes, that make up the residual over a gap (zero at
+    both keys by construction)."""
+    contact_modes: int = 6
+    """Cosine modes cos(k·pi·tau), k = 0..contact_modes-1, for the foot-contact logits."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    data: str = "runs/kinematic/bandai.npz"
+    """Clips: a cache written by ``trainer.data.save_cache`` (.npz) or a folder of BVH files."""
+    split: str = "trainer/splits/bandai_split.json"
+    """Split file; if it does not exist, ``trainer.data.make_split`` of the clip names."""
+    out: str = "runs/kinematic"
+    """Folder for the checkpoint and the training log."""
+    steps: int = 5000
+    """Optimiser steps."""
+    batch: int = 256
+    """Gaps per step."""
+    lr: float = 1e-3
+    """Peak learning rate (AdamW), reached after ``warmup`` steps, cosine-decayed to 1 %."""
+    warmup: int = 200
+    """Linear warm-up steps."""
+    weight_decay: float = 1e-4
+    """AdamW weight decay."""
+    gap_frames: tuple[int, int] = (15, 60)
+    """Smallest and largest gap (frames at 30 fps) drawn for a step: 0.5–2 s."""
+    fixed_gap_share: float = 0.5
+    """Share of steps that use the evaluation gap (``fixed_gap`` frames) instead of a draw."""
+    fixed_gap: int = 30
+    """The evaluation gap: keys every 1 s."""
+    same_spacing_share: float = 0.7
+    """Share of context keys (before / after) spaced like the gap; the rest get a random one."""
+    drop_context_share: float = 0.1
+    """Share of context keys dropped (as at a clip's ends) even where the clip has them."""
+    mirror_share: float = 0.5
+    """Share of gaps mirrored left-right (the default skeleton is symmetric, so exactly)."""
+    w_pos: float = 2.0
+    """Weight of the L1 loss on global joint positions (m), through forward kinematics."""
+    w_rot: float = 1.0
+    """Weight of the L1 loss on local quaternions (sign-aligned)."""
+    w_skate: float = 1.0
+    """Weight of the foot-skate term: horizontal foot speed (m/frame) where the truth is in
+    contact."""
+    w_penetration: float = 5.0
+    """Weight of the penetration term: depth (m) of foot joints below their planted height."""
+    w_contact: float = 0.1
+    """Weight of the contact head's binary cross-entropy."""
+    seed: int = 0
+    """Seed of the window draws and the initial weights."""
+    threads: int = 1
+    """torch threads (1: on a shared 2-core machine a second thread that waits for a busy core
+    made steps ~10x slower)."""
+    eval_every: int = 500
+    """Steps between validation losses in the log."""
+
+
+def from_overrides(cls, values: dict):
+    """``cls`` with the given fields replaced (None values ignored); unknown names are errors."""
+    known = {f.name: f for f in fields(cls)}
+    unknown = [k for k in values if k not in known]
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} fields {unknown}; known: {sorted(known)}")
+    return cls(**{k: v for k, v in values.items() if v is not None})
