@@ -2,15 +2,8 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
-
-DATA = Path(__file__).parent / "data"
-BANDAI_WALK = DATA / "bandai" / "dataset-2_walk_normal_001.bvh"
-BANDAI_10S = DATA / "bandai" / "dataset-2_walk_elderly_004.bvh"
-CMU_CGSPEED = DATA / "cmu" / "131_01.bvh"
-CMU_FBX = DATA / "cmu" / "07_01_cmu.bvh"
+from fixture_paths import BANDAI_WALK
 
 
 @pytest.fixture(scope="session")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import BANDAI_10S, DATA
+from fixture_paths import BANDAI_10S, DATA
 
 from blender_addon.core.clip import load_bvh_clip
 from blender_addon.core.engine import inbetween

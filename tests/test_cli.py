@@ -10,7 +10,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from conftest import BANDAI_10S, BANDAI_WALK, CMU_CGSPEED
+from fixture_paths import BANDAI_10S, BANDAI_WALK, CMU_CGSPEED
 
 from blender_addon.cli import main
 from blender_addon.core.bvh import read_bvh

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import BANDAI_10S
+from fixture_paths import BANDAI_10S
 from policy_fixtures import linear_policy
 
 from blender_addon.core.clip import load_bvh_clip

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import onnx
 import pytest
-from conftest import BANDAI_10S, BANDAI_WALK, DATA
+from fixture_paths import BANDAI_10S, BANDAI_WALK, DATA
 
 from blender_addon.cli import main
 from blender_addon.core.bvh import read_bvh

@@ -5,7 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from conftest import BANDAI_WALK, CMU_CGSPEED, CMU_FBX
+from fixture_paths import BANDAI_WALK, CMU_CGSPEED, CMU_FBX
 
 from blender_addon.core.clip import bvh_from_canonical, load_bvh_clip
 from blender_addon.core.humanoid import build_humanoid

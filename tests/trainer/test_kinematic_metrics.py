@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from conftest import DATA
+from fixture_paths import DATA
 
 from trainer.kinematic import metrics
 from trainer.kinematic.cli import main

@@ -3,11 +3,13 @@ lowers the loss, the ONNX export matches torch, the training windows match the r
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import onnx
 import pytest
 import torch
-from conftest import BANDAI_10S, BANDAI_WALK
+from fixture_paths import BANDAI_10S, BANDAI_WALK
 
 from blender_addon.core.clip import load_bvh_clip
 from blender_addon.core.defaults import default_humanoid
@@ -126,3 +128,34 @@ def test_export_passes_the_checker_keeps_the_names_and_matches_torch_on_real_gap
     with torch.no_grad():
         rot, _, _ = net(torch.from_numpy(b.features), torch.from_numpy(b.tau).float())
     assert float(rot.abs().max()) > 1e-2
+
+
+class _Stop(Exception):
+    pass
+
+
+def _stop_at(step):
+    def log(line):
+        if isinstance(line, str) and line.startswith("{") and f'"step": {step},' in line:
+            raise _Stop
+    return log
+
+
+def test_a_run_resumed_from_its_checkpoint_ends_with_the_uninterrupted_runs_weights(walk,
+                                                                                   tmp_path):
+    cfg = TrainConfig(out=str(tmp_path / "full"), steps=30, batch=16, lr=3e-3, warmup=5,
+                      eval_every=15, checkpoint_every=10, threads=1)
+    model_cfg = ModelConfig(hidden=32, layers=2)
+    full = run_train(cfg, model_cfg, log=lambda *_: None, clips=(walk, walk))
+    part = replace(cfg, out=str(tmp_path / "part"))
+    with pytest.raises(_Stop):  # interrupted at step 15: its last checkpoint is step 10's
+        run_train(part, model_cfg, log=_stop_at(15), clips=(walk, walk))
+    resumed = run_train(part, model_cfg, log=lambda *_: None, clips=(walk, walk),
+                        resume=tmp_path / "part" / "last.pt")
+    assert resumed["resumed_at_step"] == 10
+    a = torch.load(tmp_path / "full" / "model.pt", weights_only=True)["state_dict"]
+    b = torch.load(tmp_path / "part" / "model.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert [r["step"] for r in resumed["history"]] == [r["step"] for r in full["history"]]
+    assert resumed["history"][-1]["val"] == full["history"][-1]["val"]
+    assert float(a["head.weight"].abs().max()) > 0  # it trained: the head left zero
