@@ -63,7 +63,14 @@ def _parser() -> argparse.ArgumentParser:
                     "clips")
     ev.add_argument("--max-clips", type=int, default=0, help="at most this many clips")
     ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--kinematic-model", default=None, metavar="ONNX", help="also evaluate "
+                    "this kinematic in-betweener beside slerp on the same clips (L2P, L2Q, "
+                    "NPSS, foot skate, penetration) into metrics.json's 'kinematic'")
     ev.add_argument("--out", type=Path, required=True, metavar="RESULTS_DIR")
+    cu = sub.add_parser("curves", help="training curves (episode length, falls, reward) of "
+                        "runs from their TensorBoard logs: a PNG and the numbers as JSON")
+    cu.add_argument("runs", nargs="+", metavar="NAME=RUN_DIR", help="e.g. keys=runs/default")
+    cu.add_argument("--out", type=Path, required=True, help="PNG to write (JSON beside it)")
     be = sub.add_parser("bench", help="full training loop steps/s beside the physics-only rate")
     be.add_argument("--json", action="store_true", help="print JSON")
     be.add_argument("--config", default=None, help="config (default: default.toml's models "
@@ -168,7 +175,8 @@ def cmd_evaluate(args) -> int:
     from .evaluate import evaluate
 
     m = evaluate(args.policy, args.data, args.out, args.interval, args.pushes, args.baseline,
-                 args.split, args.max_clips, args.seed, progress=_progress("evaluate"))
+                 args.split, args.max_clips, args.seed, progress=_progress("evaluate"),
+                 kinematic_model=args.kinematic_model)
     for role in ("policy", "baseline"):
         if role in m:
             a = m[role]["aggregate"]
@@ -176,6 +184,11 @@ def cmd_evaluate(args) -> int:
                   f"{100 * a['fall_rate']:.0f} %, key MPJPE {100 * a['key_mpjpe_m']:.1f} cm, "
                   f"in-between MPJPE {100 * a['inbetween_mpjpe_m']:.1f} cm, reward "
                   f"{a['mean_reward']:.3f}")
+    if "kinematic" in m:
+        k = m["kinematic"]["evaluation"]["methods"]
+        print("kinematic: " + ", ".join(f"{x} L2P {k[x]['L2P']:.3f} L2Q {k[x]['L2Q']:.3f} "
+                                        f"skate {k[x]['skate_mm_per_frame']:.2f} mm/frame"
+                                        for x in ("model", "slerp")))
     print(f"wrote {args.out / 'metrics.json'} and {len(m['plots'])} plots")
     return 0
 
@@ -189,8 +202,23 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_curves(args) -> int:
+    from .curves import write_curves
+    from .errors import TrainerInputError
+
+    runs = {}
+    for item in args.runs:
+        name, sep, path = item.partition("=")
+        if not sep:
+            raise TrainerInputError(f"{item!r}: give runs as NAME=RUN_DIR")
+        runs[name] = Path(path)
+    print(f"wrote {write_curves(runs, args.out)}")
+    return 0
+
+
 COMMANDS = {"prepare": cmd_prepare, "split": cmd_split, "train": cmd_train,
-            "export": cmd_export, "evaluate": cmd_evaluate, "bench": cmd_bench}
+            "export": cmd_export, "evaluate": cmd_evaluate, "bench": cmd_bench,
+            "curves": cmd_curves}
 
 
 def main(argv: list[str] | None = None) -> int:
