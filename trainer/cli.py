@@ -61,6 +61,8 @@ def _parser() -> argparse.ArgumentParser:
                     "tracker), a tracking-policy ONNX file (fed interpolated keys), or 'none'")
     ev.add_argument("--split", default="", help="evaluate only this split file's validation "
                     "clips")
+    ev.add_argument("--min-seconds", type=float, default=3.0,
+                    help="only clips at least this long (3.0, as the quality gates)")
     ev.add_argument("--max-clips", type=int, default=0, help="at most this many clips")
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--kinematic-model", default=None, metavar="ONNX", help="also evaluate "
@@ -71,6 +73,11 @@ def _parser() -> argparse.ArgumentParser:
                         "runs from their TensorBoard logs: a PNG and the numbers as JSON")
     cu.add_argument("runs", nargs="+", metavar="NAME=RUN_DIR", help="e.g. keys=runs/default")
     cu.add_argument("--out", type=Path, required=True, help="PNG to write (JSON beside it)")
+    ga = sub.add_parser("gates", help="the shipped policy's quality gates from two evaluate "
+                        "runs (keys every 1 s, clips >= 3 s): without and with random pushes")
+    ga.add_argument("no_pushes", type=Path, metavar="RESULTS_DIR", help="evaluate --pushes none")
+    ga.add_argument("pushes", type=Path, metavar="PUSHED_RESULTS_DIR",
+                    help="evaluate --pushes random:SEED")
     be = sub.add_parser("bench", help="full training loop steps/s beside the physics-only rate")
     be.add_argument("--json", action="store_true", help="print JSON")
     be.add_argument("--config", default=None, help="config (default: default.toml's models "
@@ -176,9 +183,9 @@ def cmd_evaluate(args) -> int:
 
     m = evaluate(args.policy, args.data, args.out, args.interval, args.pushes, args.baseline,
                  args.split, args.max_clips, args.seed, progress=_progress("evaluate"),
-                 kinematic_model=args.kinematic_model)
+                 kinematic_model=args.kinematic_model, min_seconds=args.min_seconds)
     for role in ("policy", "baseline"):
-        if role in m:
+        if isinstance(m.get(role), dict):  # "baseline" is None with --policy baseline
             a = m[role]["aggregate"]
             print(f"{role:>8} ({m['controllers'][role]}): {a['clips']} clips, falls "
                   f"{100 * a['fall_rate']:.0f} %, key MPJPE {100 * a['key_mpjpe_m']:.1f} cm, "
@@ -216,9 +223,20 @@ def cmd_curves(args) -> int:
     return 0
 
 
+def cmd_gates(args) -> int:
+    from .gates import gate_rows, markdown
+
+    runs = [json.loads((d / "metrics.json").read_text()) for d in (args.no_pushes, args.pushes)]
+    for d, m in zip((args.no_pushes, args.pushes), runs):
+        if not isinstance(m.get("baseline"), dict):
+            raise ValueError(f"{d}: evaluated without a baseline; the reward gate needs one")
+    print(markdown(gate_rows(*runs)))
+    return 0
+
+
 COMMANDS = {"prepare": cmd_prepare, "split": cmd_split, "train": cmd_train,
             "export": cmd_export, "evaluate": cmd_evaluate, "bench": cmd_bench,
-            "curves": cmd_curves}
+            "curves": cmd_curves, "gates": cmd_gates}
 
 
 def main(argv: list[str] | None = None) -> int:

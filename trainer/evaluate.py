@@ -6,6 +6,8 @@ baseline (the key tracker, or a trained tracking policy). A controller whose spe
 ``observation = "tracking"`` is fed the keys' linear/slerp interpolation as dense keys (it was
 trained on dense reference frames), as the paper's baseline. Writes ``metrics.json`` (per clip
 and aggregated, for the policy and the baseline) and PNG plots, among them ``figure3.png``.
+Given a kinematic model (issue 7), ``metrics.json`` also holds its figures beside slerp on the
+same clips under "kinematic" (``trainer.kinematic.evaluate``).
 """
 
 from __future__ import annotations
@@ -80,13 +82,32 @@ def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, m
     return figures, reward, phase_of_frames(key_frames, n)
 
 
+def kinematic_figures(model_path: str | Path, every: ClipSet, clips: ClipSet,
+                      interval_s: float) -> dict:
+    """The kinematic model's evaluation beside slerp on ``clips``; L2P is normalised over the
+    other clips of ``every`` (the training split), or over ``clips`` if there are none."""
+    from .kinematic.evaluate import run_evaluate
+
+    rest = [n for n in every.names if n not in set(clips.names)]
+    return run_evaluate(model_path, every.select(rest) if rest else clips, clips,
+                        default_humanoid().skeleton, interval_s, log=lambda *_: None)
+
+
 def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
              pushes: str | None = None, baseline: str = "tracker", split: str = "",
-             max_clips: int = 0, seed: int = 0, progress=None) -> dict:
+             max_clips: int = 0, seed: int = 0, progress=None, min_seconds: float = 0.0,
+             kinematic_model: str | None = None) -> dict:
     clips: ClipSet = load_clips(data)
+    every = clips
     if split:
         wanted = [n for n in read_split(split)["validation"] if n in set(clips.names)]
         clips = clips.select(wanted)
+    if min_seconds > 0:  # the quality gates are measured on clips of at least 3 s
+        clips = clips.select([n for i, n in enumerate(clips.names)
+                              if (len(clips.root_pos_m[i]) - 1) / 30.0 >= min_seconds])
+    if not clips.names:
+        raise ValueError(f"no clips of {data} left to evaluate (split {split or 'none'}, "
+                         f"at least {min_seconds:g} s)")
     if max_clips:
         clips = clips.select(clips.names[:max_clips])
     push_list, push_seed = parse_pushes(pushes)
@@ -109,15 +130,23 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
     metrics = {"policy": policy, "baseline": baseline if "baseline" in runs else None,
                "controllers": {role: runs[role].name for role in runs},
                "interval_s": interval_s, "pushes": pushes or "none", "seed": seed,
-               "data": str(data), "split": split or None}
+               "data": str(data), "split": split or None,
+               "min_seconds": min_seconds}
     for role, r in results.items():
         phase, reward = np.concatenate(r["phase"]), np.concatenate(r["reward"])
         metrics[role] = {"aggregate": aggregate(r["per_clip"]), "per_clip": r["per_clip"],
                          "figure3_reward_by_phase": binned_curve(phase, reward)}
+    if kinematic_model:
+        metrics["kinematic"] = kinematic_figures(kinematic_model, every, clips, interval_s)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
     from .plots import write_plots
 
     metrics["plots"] = write_plots(metrics, results, out)
+    if kinematic_model:
+        from .kinematic.report import PLOT_NAME, plot
+
+        png = plot(metrics["kinematic"], out / PLOT_NAME)
+        metrics["plots"] += [str(png)] if png else []
     return metrics

@@ -132,3 +132,51 @@ def test_evaluate_writes_metrics_and_figure3(policy, tmp_path):
     assert m["controllers"]["baseline"].startswith("key-tracker")
     png = (tmp_path / "ev" / "figure3.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_evaluate_keeps_only_clips_of_at_least_min_seconds(tmp_path):
+    from trainer_helpers import BANDAI
+
+    from trainer.data import load_clips
+    from trainer.evaluate import evaluate
+
+    every = load_clips(str(BANDAI))
+    seconds = {n: (len(r) - 1) / 30.0 for n, r in zip(every.names, every.root_pos_m)}
+    cut = sorted(seconds.values())[-2]  # the two longest clips
+    m = evaluate("baseline", str(BANDAI), tmp_path / "ev", min_seconds=cut)
+    kept = [c["clip"] for c in m["policy"]["per_clip"]]
+    assert sorted(kept) == sorted(n for n, s in seconds.items() if s >= cut) and len(kept) == 2
+    assert m["min_seconds"] == cut
+
+
+def test_evaluate_with_no_clip_long_enough_is_a_clear_error(tmp_path):
+    r = run_cli("evaluate", "--policy", "baseline", "--data", str(WALK), "--min-seconds", "60",
+                "--out", str(tmp_path / "ev"))
+    assert r.returncode == 2
+    assert "no clips" in r.stderr and "60 s" in r.stderr
+    assert not (tmp_path / "ev").exists()
+
+
+def test_gates_read_the_figures_of_two_evaluations(policy, tmp_path):
+    from trainer.gates import gate_rows
+
+    path, _ = policy
+    dirs = {}
+    for pushes in ("none", "random:1"):
+        d = dirs[pushes] = tmp_path / pushes.replace(":", "_")
+        r = run_cli("evaluate", "--policy", str(path), "--data", str(WALK), "--pushes", pushes,
+                    "--out", str(d))
+        assert r.returncode == 0, r.stderr
+    metrics = [json.loads((dirs[k] / "metrics.json").read_text()) for k in ("none", "random:1")]
+    rows = {r.figure: r for r in gate_rows(*metrics)}
+    agg = metrics[0]["policy"]["aggregate"]
+    assert rows["fall rate, no pushes"].value == pytest.approx(100 * agg["fall_rate"])
+    assert rows["key-hit MPJPE"].value == pytest.approx(100 * agg["key_mpjpe_m"])
+    assert rows["key-hit MPJPE"].gate_met == (agg["key_mpjpe_m"] <= 0.10)
+    ratio = agg["mean_reward"] / metrics[0]["baseline"]["aggregate"]["mean_reward"]
+    assert rows["mean per-frame imitation reward / baseline's"].value == pytest.approx(ratio)
+    r = run_cli("gates", str(dirs["none"]), str(dirs["random:1"]))
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 2 + len(rows)  # header, separator, one line per gate
+    assert all(f"| {figure} |" in r.stdout for figure in rows)
