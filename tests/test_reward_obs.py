@@ -7,7 +7,7 @@ import numpy as np
 from blender_addon.core.features import reference_features
 from blender_addon.core.kinematics import QposLayout
 from blender_addon.core.observation import OBS_DIM, build_observation, tta_embedding
-from blender_addon.core.reward import imitation_reward
+from blender_addon.core.reward import ADDITIVE_SHARES, additive_reward, imitation_reward
 from blender_addon.core.rotations import quat_from_axis_angle, quat_mul
 
 
@@ -37,6 +37,21 @@ def test_offset_pose_scores_lower_and_more_offset_scores_lower_still(bandai_walk
         off, _ = _ref(bandai_walk, default_humanoid, local=local)
         scores.append(imitation_reward(off, ref).total.mean())
     assert scores[0] < 0.99 and scores[1] < scores[0]
+
+
+def test_additive_reward_keeps_partial_credit_where_the_product_collapses(bandai_walk,
+                                                                         default_humanoid):
+    ref, clip = _ref(bandai_walk, default_humanoid)
+    assert np.allclose(additive_reward(imitation_reward(ref, ref)), 1.0)
+    assert sum(ADDITIVE_SHARES.values()) == 1.0
+    local = clip.local_quat_wxyz.copy()
+    local[:, 13] = quat_mul(local[:, 13], quat_from_axis_angle(np.array([0.0, 0.6, 0.0])))
+    off, _ = _ref(bandai_walk, default_humanoid, local=local)
+    terms = imitation_reward(off, ref)
+    total = additive_reward(terms)
+    assert np.all((total > terms.total) & (total < 1.0))
+    # the pose term alone loses its share; every other term still pays
+    assert total.mean() > 1.0 - ADDITIVE_SHARES["pose"] - 0.05 and terms.total.mean() < 0.3
 
 
 def test_root_drift_lowers_the_reward(bandai_walk, default_humanoid):

@@ -49,6 +49,10 @@ class EnvConfig:
     """A fall: the hips below this fraction of their rest height (as the engine's report)."""
     fall_head_fraction: float = 0.5
     """... or the head below this fraction of the rest hips height, or a body on the floor."""
+    reward: str = "product"
+    """Training reward: "product" (the ScaDiver reward, the figure every report uses) or
+    "sum" (the same terms added, ``core.reward.additive_reward``). Logs and evaluation always
+    report the product."""
     low_reward: float = 0.1
     """Early termination when the reward averaged over ``low_reward_window_s`` drops below."""
     low_reward_window_s: float = 1.0
@@ -151,6 +155,7 @@ class TrainConfig:
 SECTIONS = {"env": EnvConfig, "policy": PolicyConfig, "ppo": PpoConfig, "run": RunConfig}
 CHOICES = {("env", "observation"): ("keys", "tracking"),
            ("env", "action_mode"): ("residual", "absolute"),
+           ("env", "reward"): ("product", "sum"),
            ("ppo", "schedule"): ("fixed", "adaptive")}
 
 

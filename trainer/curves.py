@@ -18,7 +18,9 @@ from .errors import TrainerInputError
 
 TAGS = {"Inbetween/mean_episode_s": "mean episode (s)",
         "Inbetween/fall_rate": "fall rate",
-        "Inbetween/mean_step_reward": "mean per-step imitation reward"}
+        "Inbetween/mean_imitation_reward": "mean per-step imitation reward (ScaDiver)"}
+
+OLD_NAMES = {"Inbetween/mean_imitation_reward": "Inbetween/mean_step_reward"}
 
 
 def read_run(run_dir: Path) -> dict:
@@ -33,10 +35,13 @@ def read_run(run_dir: Path) -> dict:
     acc = EventAccumulator(str(run_dir / "tensorboard"), size_guidance={"scalars": 0})
     acc.Reload()
     out = {}
+    logged = acc.Tags()["scalars"]
     for tag in TAGS:
-        if tag not in acc.Tags()["scalars"]:
+        # runs logged before the training reward became selectable: the product is the reward
+        src = tag if tag in logged else OLD_NAMES.get(tag)
+        if src not in logged:
             continue
-        events = acc.Scalars(tag)
+        events = acc.Scalars(src)
         # a resumed run appends to the same log: keep the last value written per iteration
         by_step = {e.step: e for e in events}
         steps = sorted(by_step)

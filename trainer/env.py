@@ -26,7 +26,7 @@ from blender_addon.core.observation import (
     key_pose_features,
     sim_body_state,
 )
-from blender_addon.core.reward import imitation_reward
+from blender_addon.core.reward import additive_reward, imitation_reward
 from blender_addon.core.rotations import heading_angle, quat_slerp
 from blender_addon.core.sim import MAX_SPEED, BatchSim, SimulationBlowUp, random_pushes
 
@@ -67,7 +67,8 @@ class InbetweenEnv(VecEnv):
         for name in INT_FIELDS:
             setattr(self, name, np.zeros(n, dtype=np.int64))
         self.reward_hist = np.zeros((n, self.window))
-        self.stats = {"episodes": 0, "falls": 0, "low_reward": 0, "time_outs": 0, "blow_ups": 0}
+        self.stats = {"episodes": 0, "falls": 0, "low_reward": 0, "time_outs": 0, "blow_ups": 0,
+                      "imitation_sum": 0.0, "env_steps": 0}
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._reset_envs(np.arange(n))
         self.feats = features_from_datas(self.sim.model, self.sim.datas, self.sim.layout,
@@ -168,8 +169,13 @@ class InbetweenEnv(VecEnv):
         sim, b = self.sim, self.bank
         self.feats = features_from_datas(sim.model, sim.datas, sim.layout, sim.body_ids)
         g = self.f0 + self.k
-        reward = imitation_reward(self.feats, b.features.take(g)).total
-        reward = np.where(blown | ~np.isfinite(reward), 0.0, reward)
+        terms = imitation_reward(self.feats, b.features.take(g))
+        bad = blown | ~np.isfinite(terms.total)
+        imitation = np.where(bad, 0.0, terms.total)  # the reported figure, whatever trains
+        reward = imitation if self.cfg.reward == "product" else np.where(
+            bad, 0.0, additive_reward(terms))
+        self.stats["imitation_sum"] += float(imitation.sum())
+        self.stats["env_steps"] += self.num_envs
         self.reward_hist[np.arange(self.num_envs), self.k % self.window] = reward
         fell = sim.fallen(self.min_hips_m, self.min_head_m) & ~blown
         low = (self.k >= self.window) & (self.reward_hist.mean(axis=1) < self.cfg.low_reward)
@@ -198,7 +204,8 @@ class InbetweenEnv(VecEnv):
         s["time_outs"] += int(time_out[ids].sum())
 
     def take_stats(self) -> dict:
-        out, self.stats = self.stats, dict.fromkeys(self.stats, 0)
+        out = self.stats
+        self.stats = {k: 0.0 if isinstance(v, float) else 0 for k, v in out.items()}
         return out
 
     # -- checkpointing -----------------------------------------------------------------------

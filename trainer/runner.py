@@ -229,6 +229,7 @@ class Trainer(OnPolicyRunner):
         ended = max(stats["episodes"], 1)
         return {"iteration": it, "steps": steps, "collect_s": collect_s, "learn_s": learn_s,
                 "steps_per_s": steps / (collect_s + learn_s), "mean_step_reward": step_reward,
+                "mean_imitation_reward": stats["imitation_sum"] / max(stats["env_steps"], 1),
                 "mean_episode_s": float(np.mean(lengths)) / CONTROL_HZ if lengths else 0.0,
                 "mean_return": float(np.mean(returns)) if returns else 0.0,
                 "fall_rate": stats["falls"] / ended, "episodes": stats["episodes"],
@@ -242,14 +243,15 @@ class Trainer(OnPolicyRunner):
         w = self.logger.writer
         if w is None:
             return
-        for key in ("mean_step_reward", "mean_episode_s", "fall_rate", "low_reward_rate",
-                    "time_out_rate"):
+        for key in ("mean_step_reward", "mean_imitation_reward", "mean_episode_s", "fall_rate",
+                    "low_reward_rate", "time_out_rate"):
             w.add_scalar(f"Inbetween/{key}", row[key], row["iteration"])
 
 
 def format_row(r: dict) -> str:
     return (f"it {r['iteration']:>6}  {r['steps_per_s']:>6.0f} steps/s  reward/step "
-            f"{r['mean_step_reward']:.3f}  episode {r['mean_episode_s']:.2f} s  "
+            f"{r['mean_step_reward']:.3f} (imitation {r['mean_imitation_reward']:.3f})  "
+            f"episode {r['mean_episode_s']:.2f} s  "
             f"falls {100 * r['fall_rate']:.0f} %  std {r['action_std']:.3f}  "
             f"value loss {r['loss_value']:.4f}")
 

@@ -69,5 +69,20 @@ def imitation_reward(sim: Features, ref: Features, k: RewardKernels = RewardKern
     return RewardTerms(e_pose, e_vel, e_ee, e_root, e_com, total)
 
 
+# Shares of the additive variant (DeepMimic's kind of sum; pose first, then balance terms).
+ADDITIVE_SHARES = {"pose": 0.5, "velocity": 0.1, "end_effector": 0.15, "root": 0.15, "com": 0.1}
+
+
+def additive_reward(terms: RewardTerms, k: RewardKernels = RewardKernels()) -> np.ndarray:
+    """The same errors and kernels summed instead of multiplied: sum_i share_i exp(-k_i e_i).
+
+    A training option, not the figure reported: the product is ~0 whenever any one term is bad
+    (measured: 0.008 per step for a keys-only policy early in training), so a policy far from
+    the reference gets almost no signal; the sum keeps partial credit for what it gets right.
+    """
+    return sum(share * np.exp(-getattr(k, name) * getattr(terms, name))
+               for name, share in ADDITIVE_SHARES.items())
+
+
 def heading_error_rad(sim_yaw: np.ndarray, ref_yaw: np.ndarray) -> np.ndarray:
     return np.abs(wrap_angle(sim_yaw - ref_yaw))

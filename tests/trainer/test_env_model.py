@@ -12,7 +12,7 @@ from trainer_helpers import tiny_config
 
 from blender_addon.core.keyframes import Keyframes
 from blender_addon.core.observation import OBS_DIM, build_observation
-from blender_addon.core.reward import imitation_reward
+from blender_addon.core.reward import additive_reward, imitation_reward
 from blender_addon.core.rotations import quat_normalize
 from trainer.config import load_config
 from trainer.runner import make_env
@@ -113,3 +113,20 @@ def test_encoder_reads_only_the_keyframe_part(cfg):
     y = x.clone()
     y[:, key_cols] += 1.0
     assert not torch.allclose(net.encode(x), net.encode(y))
+
+
+def test_sum_reward_trains_on_the_sum_and_reports_the_product(cfg):
+    rewards = {}
+    for kind in ("product", "sum"):
+        env = make_env(replace(cfg, env=replace(cfg.env, reward=kind, observation="tracking")))
+        env.take_stats()
+        _, r, _, _ = env.step(torch.zeros(env.num_envs, env.num_actions))
+        terms = imitation_reward(env.feats, env.bank.features.take(env.f0 + env.k))
+        stats = env.take_stats()
+        want = terms.total if kind == "product" else additive_reward(terms)
+        assert np.allclose(r.numpy(), want, atol=1e-6)
+        assert stats["env_steps"] == env.num_envs
+        assert stats["imitation_sum"] == pytest.approx(float(terms.total.sum()), rel=1e-6)
+        rewards[kind] = r.numpy()
+        env.close()
+    assert np.all(rewards["sum"] > rewards["product"])
