@@ -1,15 +1,18 @@
 """Bake an armature of a .blend file headless, two ways:
 
     blender --background SCENE.blend --python blender_addon/batch.py -- --armature NAME \\
-        --out OUT.blend [--policy FILE|none] [--push SPEC ...] [--random-pushes SPEC] \\
-        [--seed N] [--in-place] [--rig PRESET] [--mapping PRESET.json] [--report R.json]
+        --out OUT.blend [--mode physics|kinematic] [--policy FILE|none] [--assist A] \\
+        [--push SPEC ...] [--random-pushes SPEC] [--seed N] [--kinematic-model FILE] \\
+        [--in-place] [--rig PRESET] [--mapping PRESET.json] [--report R.json]
     python blender_addon/batch.py SCENE.blend --armature NAME --out OUT.blend ...  (bpy module)
 
 Exit code 0 on success; 2 with a one-line message on bad input (no such file or armature, an
-unmappable rig, too few keys, a bad push, a corrupt or mismatched policy); 3 if the simulation
-blew up; 1 on an unexpected error (with its traceback). Nothing is saved unless the bake
-succeeded. Under ``blender -b`` the code is passed on with ``sys.exit`` (an uncaught exception
-there would exit 0).
+unmappable rig, too few keys, a bad push or assist, a corrupt or mismatched policy or kinematic
+model, physics options with ``--mode kinematic``); 3 if the simulation blew up; 1 on an
+unexpected error (with its traceback). Nothing is saved unless the bake succeeded. The output
+(and ``--report``) gives the assist used, its cost and the keys' feasibility (suggestions also
+as warnings on stderr), or the kinematic model's time. Under ``blender -b`` the code is passed
+on with ``sys.exit`` (an uncaught exception there would exit 0).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from pathlib import Path
 
 PUSH_HELP = ("FRAME:BODY:DX,DY,DZ:NEWTONS[:DURATION_S], e.g. 61:Chest:1,0,0:250:0.2 (the "
              "scene frame where it starts; direction in Blender world axes)")
+MODES = ("physics", "kinematic")
 RANDOM_HELP = ("SEED[:RATE_PER_S[:NEWTONS]]: random horizontal chest pushes, on average RATE "
                "a second (1/3) of NEWTONS (225)")
 
@@ -43,6 +47,15 @@ def parser(scene_open: bool) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="where to save the baked .blend")
     p.add_argument("--policy", default=None, help="ONNX policy; default: the bundled policy if "
                    "there is one, else the non-learned key tracker; 'none': the key tracker")
+    p.add_argument("--mode", choices=MODES, default="physics", help="physics (default): "
+                   "simulate between the keys; kinematic: the learned kinematic preview, no "
+                   "physics (no policy, pushes or assist)")
+    p.add_argument("--kinematic-model", type=Path, default=None, metavar="FILE",
+                   help="ONNX kinematic model for --mode kinematic; default: the bundled "
+                        "assets/kinematic.onnx")
+    p.add_argument("--assist", type=float, default=0.0, metavar="A",
+                   help="pelvis assist from 0 (fully physical, the default) to 1: pulls the "
+                        "root towards the keys; its cost and the keys' feasibility are reported")
     p.add_argument("--push", action="append", default=[], metavar="SPEC", help=PUSH_HELP)
     p.add_argument("--random-pushes", default=None, metavar="SPEC", help=RANDOM_HELP)
     p.add_argument("--seed", type=int, default=0)
@@ -79,6 +92,15 @@ def options_from_args(args: argparse.Namespace, settings=None):
     from .blender.props import mapping_dict
     from .cli_args import parse_push
 
+    if args.mode == "kinematic":
+        physics_only = [name for name, used in (
+            ("--push", args.push), ("--random-pushes", args.random_pushes is not None),
+            ("--assist", args.assist != 0.0), ("--policy", args.policy is not None)) if used]
+        if physics_only:
+            raise ValueError(f"{', '.join(physics_only)} only apply to --mode physics; the "
+                             "kinematic mode simulates nothing")
+    elif args.kinematic_model is not None:
+        raise ValueError("--kinematic-model only applies to --mode kinematic")
     pushes = []
     for spec in args.push:
         p = parse_push(spec)  # its time field is a frame here
@@ -91,7 +113,10 @@ def options_from_args(args: argparse.Namespace, settings=None):
     return BakeOptions(policy=policy, seed=args.seed, pushes=tuple(pushes),
                        random_pushes=parse_random(args.random_pushes)
                        if args.random_pushes else None,
-                       in_place=args.in_place, bones=bones, rig=args.rig)
+                       in_place=args.in_place, bones=bones, rig=args.rig,
+                       assist=args.assist, mode=args.mode,
+                       kinematic_model=str(args.kinematic_model.resolve())
+                       if args.kinematic_model is not None else POLICY_AUTO)
 
 
 def run(args: argparse.Namespace, scene_open: bool) -> int:
@@ -114,6 +139,7 @@ def _bake_and_save(args: argparse.Namespace, scene_open: bool) -> int:
 
     import bpy
 
+    from .blender import report_text
     from .blender.bake import BakeError, bake
 
     if not scene_open:
@@ -126,16 +152,18 @@ def _bake_and_save(args: argparse.Namespace, scene_open: bool) -> int:
         raise BakeError(f"no object {args.armature!r} in the scene; armatures: "
                         f"{', '.join(arms) or 'none'}")
     options = options_from_args(args, getattr(obj, "physics_inbetween", None))
+    options.check()
     res = bake(bpy.context.scene, obj, options)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=str(args.out.resolve()), copy=True)
     if args.report:
         args.report.write_text(json.dumps({**res.summary, "timings_s": res.timings_s},
                                           indent=1))
-    falls = ", ".join(f"{f:g}" for f in res.summary["fall_frames"]) or "none"
+    for text in report_text.warnings(res.summary):
+        print(f"warning: {text}", file=sys.stderr)
     print(f"{args.out}: {res.frames} frames baked into {res.action} on {obj.name} "
-          f"({res.summary['policy']}); falls at frames: {falls}; "
-          f"{res.timings_s['total_s']:.2f} s")
+          f"({res.summary['policy']}); "
+          + report_text.outcome(res.summary, res.timings_s["total_s"]))
     return 0
 
 

@@ -27,3 +27,22 @@ def test_every_core_module_imports_with_bpy_and_torch_blocked():
             "print('ok', len(sys.modules))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
+
+
+def test_the_bpy_free_blender_modules_import_with_bpy_blocked():
+    names = sorted(m.name for m in pkgutil.iter_modules([str(ROOT / "blender_addon" / "blender")])
+                   if m.name.endswith("_logic") or m.name in ("rotation_modes", "bake_options",
+                                                             "report_text"))
+    assert len(names) >= 6
+    code = ("import sys, importlib\n"
+            "class Block:\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name.split('.')[0] in ('bpy', 'bpy_extras', 'mathutils', 'mujoco',\n"
+            "                                  'onnxruntime'):\n"
+            "            raise ImportError('blocked ' + name)\n"
+            "sys.meta_path.insert(0, Block())\n"
+            f"for m in {names!r}:\n"
+            "    importlib.import_module('blender_addon.blender.' + m)\n"
+            "print('ok')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr

@@ -2,10 +2,12 @@
 
 ``bake_steps`` is a generator: it reads the armature (changing nothing), runs the engine while
 yielding progress fractions, and only then writes, so stopping it early (a cancel) or any error
-before the end leaves the scene exactly as it was. Default: a new action ``<action>_physics``,
-a copy of the original with the mapped channels replaced by one key per frame, assigned to the
-armature; the original action is not touched. In place: the assigned action is overwritten and
-a copy ``<action>_keys`` keeps the keys. Either way "revert" reassigns the action holding them.
+before the end leaves the scene exactly as it was. Default: a new action ``<action>_physics``
+(``<action>_kinematic`` for the kinematic preview), a copy of the original with the mapped
+channels replaced by one key per frame, assigned to the armature; the original action is not
+touched. In place: the assigned action is overwritten and a copy ``<action>_keys`` keeps the
+keys. Either way "revert" reassigns the action holding them. Both modes share the reading,
+the rig mapping and the writing; only the motion between the keys differs.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.defaults import CONTROL_HZ
 from . import action_io
 from .bake_logic import (
     keyframes_from_samples,
@@ -26,13 +29,16 @@ from .bake_logic import (
     resolve_bones,
 )
 from .bake_options import (
+    MODE_KINEMATIC,
+    OUTPUT_SUFFIX,
     BakeOptions,
     engine_kwargs,
     engine_pushes,
     keys_in_range,
     load_controller,
-    report_summary,
+    load_kinematic_model,
 )
+from .report_text import kinematic_summary, physics_summary
 from .rig_read import armature_rest, bone_path, key_frames, pose_samples
 from .rotation_modes import channels_from_quat, rotation_property
 
@@ -43,7 +49,7 @@ class BakeError(ValueError):
 
 def user_errors() -> tuple[type[BaseException], ...]:
     """Exceptions that mean "bad input" (reported, nothing changed) rather than a bug."""
-    from ..core.contract import PolicyError
+    from ..core.contract import PolicyError  # KinematicModelError is one
     from ..core.engine import Cancelled
     from ..core.keyframes import KeyframeError
     from ..core.rig_names import RigMappingError
@@ -101,6 +107,7 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
     reason = why_not_bakeable(obj)
     if reason:
         raise BakeError(reason)
+    options.check()
     t0 = time.perf_counter()
     settings = getattr(obj, "physics_inbetween", None)
     source = source_action(obj, settings)
@@ -122,19 +129,21 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
     samples = pose_samples(obj, source, src_slot, frames, rest)
     mapped = map_rig(rest, samples, bones, preset, scene.unit_settings.scale_length)
     keys = keyframes_from_samples(mapped, samples, fps)
-    controller, humanoid, spec = load_controller(options.policy)
-    pushes = engine_pushes(options, mapped.rig_map.axes_quat_wxyz, frames[0], fps,
-                           keys.duration_s)
-    t_read = time.perf_counter() - t0
-
-    from ..core.engine import InbetweenResult, run_inbetween
-
-    result = None
-    for item in run_inbetween(keys, **engine_kwargs(options, controller, humanoid, pushes)):
-        if isinstance(item, InbetweenResult):
-            result = item
-        else:
-            yield 0.95 * float(item)
+    if options.mode == MODE_KINEMATIC:
+        model = load_kinematic_model(options.kinematic_model)
+        t_read = time.perf_counter() - t0
+        result = model.inbetween(keys, out_fps=float(CONTROL_HZ))
+        summary = kinematic_summary(model.name, result.model_time_s, result.warnings, frames)
+        policy = model.name
+    else:
+        controller, humanoid, spec = load_controller(options.policy)
+        pushes = engine_pushes(options, mapped.rig_map.axes_quat_wxyz, frames[0], fps,
+                               keys.duration_s)
+        t_read = time.perf_counter() - t0
+        result = yield from _simulate(keys, engine_kwargs(options, controller, humanoid, pushes,
+                                                          frames))
+        summary = physics_summary(result.report.to_dict(), float(frames[0]), fps)
+        policy = spec.summary() if spec is not None else controller.name
     t_sim = time.perf_counter() - t0 - t_read
 
     out = out_frames(frames[0], frames[-1])
@@ -150,15 +159,25 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
     name, channels = _write(obj, settings, source, ident, options, rest, mapped_idx,
                             mapped.hips_bone, out, basis, hips_loc)
     t_write = time.perf_counter() - t_w
-    summary = report_summary(result.report.to_dict(), float(frames[0]), fps)
-    summary.update(action=name, preset=mapped.rig_map.preset,
-                   policy=spec.summary() if spec is not None else controller.name,
+    summary.update(action=name, preset=mapped.rig_map.preset, policy=policy,
                    first_frame=float(out[0]), last_frame=float(out[-1]))
     if settings is not None:
         settings.report_json = json.dumps(summary)
     yield BakeResult(name, len(out), channels, summary,
                      {"read_s": t_read, "simulate_s": t_sim, "write_s": t_write,
                       "total_s": time.perf_counter() - t0}, out, root, rot)
+
+
+def _simulate(keys, kwargs: dict):
+    """Run the engine, yielding its progress (to 0.95: writing is the rest); returns the
+    ``InbetweenResult``."""
+    from ..core.engine import InbetweenResult, run_inbetween
+
+    for item in run_inbetween(keys, **kwargs):
+        if isinstance(item, InbetweenResult):
+            return item
+        yield 0.95 * float(item)
+    raise RuntimeError("engine ended without a result")  # unreachable: it yields one
 
 
 def _ancestors(parents: np.ndarray, j: int) -> list[int]:
@@ -174,6 +193,7 @@ def _write(obj, settings, source, ident, options: BakeOptions, rest, mapped_idx,
     """Write the dense channels; on any failure undo what was written here and re-raise."""
     assigned = obj.animation_data.action
     old_baked = settings.baked_action if settings is not None else None
+    suffix = OUTPUT_SUFFIX[options.mode]
     created = None
     try:
         if options.in_place:
@@ -181,7 +201,7 @@ def _write(obj, settings, source, ident, options: BakeOptions, rest, mapped_idx,
             if source is assigned:  # keep the keys in a copy for "revert"
                 source = created = action_io.copy_action(assigned, f"{assigned.name}_keys")
         else:
-            target = created = action_io.copy_action(source, f"{source.name}_physics")
+            target = created = action_io.copy_action(source, source.name + suffix)
         writer = action_io.CurveWriter(target, slot_for(target, ident))
         channels = 0
         for j in mapped_idx:
@@ -200,11 +220,11 @@ def _write(obj, settings, source, ident, options: BakeOptions, rest, mapped_idx,
             bpy.data.actions.remove(created)
         raise
     if (not options.in_place and old_baked is not None and old_baked != source
-            and old_baked != target and old_baked.name == f"{source.name}_physics"):
+            and old_baked != target and old_baked.name == source.name + suffix):
         import bpy
 
         bpy.data.actions.remove(old_baked)  # a re-bake replaces the previous result
-        target.name = f"{source.name}_physics"
+        target.name = source.name + suffix
     if settings is not None:
         settings.source_action = source
         settings.baked_action = target

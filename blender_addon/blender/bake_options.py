@@ -2,10 +2,10 @@
 
 ``BakeOptions`` is what the panel, the operator and the batch script fill in; pushes are given
 in scene frames and Blender world axes and converted here to the engine's seconds and canonical
-axes. Also: the key-spacing check the panel shows and the bake report's short form.
-No bpy; mujoco and onnxruntime are imported only when a controller or the engine is made.
-(Room is left for an assist amount and a kinematic preview mode: new fields go here and into
-``engine_kwargs``.)
+axes. Also: the key-spacing check the panel shows. The bake report's short form is in
+``report_text``.
+No bpy; mujoco and onnxruntime are imported only when a controller, a kinematic model or the
+engine is made.
 """
 
 from __future__ import annotations
@@ -19,6 +19,9 @@ from ..core.rotations import quat_rotate
 from ..core.skeleton import JOINT_NAMES
 
 POLICY_AUTO, POLICY_TRACKER = "auto", "tracker"
+MODE_PHYSICS, MODE_KINEMATIC = "physics", "kinematic"
+MODES = (MODE_PHYSICS, MODE_KINEMATIC)
+OUTPUT_SUFFIX = {MODE_PHYSICS: "_physics", MODE_KINEMATIC: "_kinematic"}
 DEFAULT_INTERVAL_S = (1.0, 1.0)  # what the non-learned key tracker is documented for
 
 
@@ -65,6 +68,20 @@ class BakeOptions:
     """The user's mapping {canonical joint: bone}; empty: detect it."""
     rig: str = "auto"
     """Preset to use when ``bones`` is empty: "auto" or a preset name."""
+    assist: float = 0.0
+    """Pelvis assist from 0 (fully physical, identical to none) to 1 (physics mode only)."""
+    mode: str = MODE_PHYSICS
+    """"physics" (simulate) or "kinematic" (the learned kinematic preview: no physics, so the
+    policy, pushes and assist do not apply)."""
+    kinematic_model: str = POLICY_AUTO
+    """"auto" (the bundled ``assets/kinematic.onnx``) or a kinematic model file path."""
+
+    def check(self) -> None:
+        """Raise ``ValueError`` on a mode or assist no bake accepts (before anything runs)."""
+        if self.mode not in MODES:
+            raise ValueError(f"mode {self.mode!r} is not one of {', '.join(MODES)}")
+        if not (np.isfinite(self.assist) and 0.0 <= self.assist <= 1.0):
+            raise ValueError(f"assist must be between 0 and 1, got {self.assist:g}")
 
 
 def engine_pushes(options: BakeOptions, world_to_canonical_wxyz: np.ndarray, first_frame: float,
@@ -112,13 +129,32 @@ def load_controller(policy: str):
     return controller, humanoid, controller.spec
 
 
-def engine_kwargs(options: BakeOptions, controller, humanoid, pushes: list) -> dict:
+def load_kinematic_model(choice: str):
+    """The ``KinematicModel`` for ``choice`` ("auto": the bundled file); raises
+    ``KinematicModelError`` naming the file when it is missing or unusable."""
+    from ..core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel, KinematicModelError
+
+    if not choice:
+        raise KinematicModelError("no kinematic model file chosen")
+    if choice == POLICY_AUTO:
+        if not DEFAULT_KINEMATIC_FILE.is_file():
+            raise KinematicModelError(
+                f"the kinematic preview needs a model file: the bundled {DEFAULT_KINEMATIC_FILE} "
+                "is missing; choose a kinematic model file")
+        return KinematicModel(DEFAULT_KINEMATIC_FILE)
+    return KinematicModel(Path(choice))
+
+
+def engine_kwargs(options: BakeOptions, controller, humanoid, pushes: list,
+                  key_frames: np.ndarray) -> dict:
     """Keyword arguments of ``core.engine.run_inbetween`` (output at the control rate: the
-    bake samples it at the scene's frames itself)."""
+    bake samples it at the scene's frames itself). ``key_frames`` Shape [K]: the keys' scene
+    frames, which the feasibility suggestions name."""
     from ..core.defaults import CONTROL_HZ
 
     return dict(controller=controller, humanoid=humanoid, pushes=pushes, seed=options.seed,
-                out_fps=float(CONTROL_HZ))
+                out_fps=float(CONTROL_HZ), assist=float(options.assist),
+                key_frames=np.round(np.asarray(key_frames, dtype=np.float64)).astype(int))
 
 
 def keys_in_range(frames: np.ndarray, frame_range: tuple[float, float] | None) -> np.ndarray:
@@ -164,17 +200,3 @@ def key_spacing(frames: np.ndarray, fps: float, supported_s: tuple[float, float]
     off = tuple(float(x) for x in f[1:][(gaps < lo - tol) | (gaps > hi + tol)])
     mean = float(gaps.mean()) if len(gaps) else 0.0
     return KeySpacing(len(f), float(f[0]), float(f[-1]), mean, off, (lo, hi))
-
-
-def report_summary(report: dict, first_frame: float, fps: float) -> dict:
-    """The engine report in scene terms: per-key error (cm) by frame, falls by frame."""
-    keys = [{"frame": round(first_frame + k["time_s"] * fps, 2),
-             "error_cm": round(100 * k["mpjpe_m"], 1),
-             "root_error_cm": round(100 * k["root_error_m"], 1)} for k in report["keys"]]
-    return {
-        "controller": report["controller"], "seed": report["seed"],
-        "wall_time_s": round(report["wall_time_s"], 3),
-        "mean_key_error_cm": round(100 * report["mean_key_mpjpe_m"], 1),
-        "fall_frames": [round(first_frame + t * fps, 1) for t in report["fall_times_s"]],
-        "pushes": len(report["pushes"]), "keys": keys,
-    }

@@ -7,6 +7,7 @@ import time
 
 import bpy
 
+from . import report_text
 from .bake import BakeResult, bake, bake_steps, user_errors, why_not_bakeable
 from .props import bake_options
 
@@ -16,11 +17,14 @@ def one_line(exc: BaseException) -> str:
 
 
 def done_message(res: BakeResult) -> str:
-    s = res.summary
-    falls = ", ".join(f"{f:g}" for f in s["fall_frames"]) or "none"
-    return (f"baked {res.frames} frames into {res.action} ({s['policy']}): falls at frames "
-            f"{falls}; mean key error {s['mean_key_error_cm']:.1f} cm; "
-            f"{res.timings_s['total_s']:.2f} s")
+    return report_text.done_message(res.summary, res.frames, res.timings_s["total_s"])
+
+
+def report_done(op, res: BakeResult) -> None:
+    """The result line, then each feasibility suggestion (or model note) as a warning."""
+    op.report({"INFO"}, done_message(res))
+    for text in report_text.warnings(res.summary):
+        op.report({"WARNING"}, text)
 
 
 class PIB_OT_bake(bpy.types.Operator):
@@ -53,7 +57,7 @@ class PIB_OT_bake(bpy.types.Operator):
             return {"CANCELLED"}
         finally:
             wm.progress_end()
-        self.report({"INFO"}, done_message(res))
+        report_done(self, res)
         return {"FINISHED"}
 
     def invoke(self, context, event):
@@ -90,7 +94,7 @@ class PIB_OT_bake(bpy.types.Operator):
                 item = next(self._steps)
                 if isinstance(item, BakeResult):
                     self._finish(context)
-                    self.report({"INFO"}, done_message(item))
+                    report_done(self, item)
                     return {"FINISHED"}
                 settings.progress = item
         except user_errors() as exc:

@@ -1,4 +1,5 @@
-"""View3D > Sidebar > "Physics In-between": keys, rig mapping, policy, output, pushes, report.
+"""View3D > Sidebar > "Physics In-between": keys, mode and assist, rig mapping, policy (or the
+kinematic model), output, pushes, report.
 
 Drawing only reads: the key summary and the detected mapping are computed from the action's
 key frames and the bone names (cached by names), never by evaluating the scene.
@@ -11,10 +12,12 @@ from functools import lru_cache
 
 import bpy
 
+from ..core.kinematic_model import DEFAULT_KINEMATIC_FILE
 from . import action_io
 from .bake_options import KeySpacing, key_spacing
 from .mapping_logic import Detection, detect
 from .props import mapping_dict
+from .report_text import report_lines
 
 CATEGORY = "Physics In-between"
 
@@ -100,6 +103,9 @@ class PIB_PT_main(_Sub, bpy.types.Panel):
                     row = box.row()
                     row.alert = True
                     row.label(text=info.warning(), icon="ERROR")
+        layout.prop(settings, "mode", expand=True)
+        if settings.mode == "PHYSICS":
+            layout.prop(settings, "assist", slider=True)
         if settings.is_baking:
             layout.progress(factor=settings.progress, type="BAR",
                             text=f"Baking… {100 * settings.progress:.0f}% (Esc cancels)")
@@ -148,6 +154,15 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         settings = context.active_object.physics_inbetween
+        if settings.mode == "KINEMATIC":
+            layout.label(text="Kinematic model (empty: the bundled one)")
+            layout.prop(settings, "kinematic_path", text="")
+            if not settings.kinematic_path and not DEFAULT_KINEMATIC_FILE.is_file():
+                row = layout.row()
+                row.alert = True
+                row.label(text=f"no bundled model {DEFAULT_KINEMATIC_FILE.name}: choose a file",
+                          icon="ERROR")
+            return
         layout.prop(settings, "policy_mode", expand=True)
         if settings.policy_mode == "FILE":
             layout.prop(settings, "policy_path", text="")
@@ -181,6 +196,10 @@ class PIB_PT_pushes(_Sub, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         settings = context.active_object.physics_inbetween
+        if settings.mode == "KINEMATIC":
+            layout.label(text="pushes apply to the physics mode only", icon="INFO")
+            layout = layout.column()
+            layout.active = False
         layout.operator("physics_inbetween.add_push", icon="ADD",
                         text="Add Push at Current Frame")
         for i, push in enumerate(settings.pushes):
@@ -213,19 +232,13 @@ class PIB_PT_report(_Sub, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         rep = json.loads(context.active_object.physics_inbetween.report_json)
-        layout.label(text=f"{rep['action']}: frames {rep['first_frame']:g}–"
-                          f"{rep['last_frame']:g}, {rep['wall_time_s']:.2f} s")
-        layout.label(text=rep["policy"])
-        falls = ", ".join(f"{f:g}" for f in rep["fall_frames"])
-        row = layout.row()
-        row.alert = bool(falls)
-        row.label(text=f"falls at frames {falls}" if falls else "no falls", icon="ERROR"
-                  if falls else "CHECKMARK")
-        layout.label(text=f"mean key error {rep['mean_key_error_cm']:.1f} cm")
+        region = getattr(context, "region", None)
+        width = int(region.width / 7) if region is not None and region.width else 60
         col = layout.column(align=True)
-        for k in rep["keys"]:
-            col.label(text=f"key {k['frame']:g}: {k['error_cm']:.1f} cm "
-                           f"(root {k['root_error_cm']:.1f} cm)")
+        for line in report_lines(rep, width):
+            row = col.row()
+            row.alert = line.alert
+            row.label(text=line.text, icon=line.icon)
 
 
 CLASSES = (PIB_PT_main, PIB_PT_mapping, PIB_PT_policy, PIB_PT_output, PIB_PT_pushes,

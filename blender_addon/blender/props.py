@@ -1,4 +1,5 @@
-"""Per-armature settings (``Object.physics_inbetween``): mapping, policy, output, pushes, report.
+"""Per-armature settings (``Object.physics_inbetween``): mode, mapping, policy or kinematic model,
+assist, output, pushes, report.
 
 ``bake_options(settings)`` turns them into the bpy-free ``BakeOptions`` the bake runs on.
 """
@@ -17,7 +18,15 @@ from bpy.props import (
 )  # fmt: skip
 
 from ..core.skeleton import JOINT_NAMES
-from .bake_options import POLICY_AUTO, POLICY_TRACKER, BakeOptions, PushSpec, RandomPushSpec
+from .bake_options import (
+    MODE_KINEMATIC,
+    MODE_PHYSICS,
+    POLICY_AUTO,
+    POLICY_TRACKER,
+    BakeOptions,
+    PushSpec,
+    RandomPushSpec,
+)  # fmt: skip
 
 BODY_ITEMS = [(j, j, f"push the simulated {j}") for j in JOINT_NAMES]
 POLICY_ITEMS = [
@@ -26,6 +35,12 @@ POLICY_ITEMS = [
     ("FILE", "File", "an ONNX policy exported by the trainer"),
     ("TRACKER", "Key tracker", "the non-learned controller: PD tracking of the keys' slerp, "
      "no balance"),
+]
+
+MODE_ITEMS = [
+    ("PHYSICS", "Physics", "simulate the character between the keys (policy, pushes, assist)"),
+    ("KINEMATIC", "Kinematic preview", "a learned kinematic in-betweener: instant, no physics "
+     "(no policy, pushes or assist)"),
 ]
 
 
@@ -46,6 +61,15 @@ class PIB_PG_joint(bpy.types.PropertyGroup):
 
 
 class PIB_PG_settings(bpy.types.PropertyGroup):
+    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default="PHYSICS")
+    kinematic_path: StringProperty(
+        name="Kinematic model", subtype="FILE_PATH",
+        description="ONNX kinematic model for the preview; empty: the bundled "
+                    "assets/kinematic.onnx")
+    assist: FloatProperty(
+        name="Assist", default=0.0, min=0.0, max=1.0, subtype="FACTOR",
+        description="0 = fully physical. Up to 1: a force on the pelvis pulls the character "
+                    "towards the keys' root path and holds it upright (its cost is reported)")
     mapping: CollectionProperty(type=PIB_PG_joint)
     mapping_preset: StringProperty(name="Detected", default="")
     policy_mode: EnumProperty(name="Policy", items=POLICY_ITEMS, default="DEFAULT")
@@ -56,7 +80,7 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
     use_in_place: BoolProperty(
         name="Bake in place", default=False,
         description="Overwrite the assigned action (a copy <action>_keys keeps the keys) "
-                    "instead of writing a new action <action>_physics")
+                    "instead of writing a new action <action>_physics (or _kinematic)")
     use_frame_range: BoolProperty(name="Frame range", default=False,
                                   description="Use only the keys inside a frame range")
     frame_start: IntProperty(name="Start", default=1)
@@ -101,9 +125,13 @@ def bake_options(settings) -> BakeOptions:
               if settings.use_random_pushes else None)
     frame_range = ((settings.frame_start, settings.frame_end)
                    if settings.use_frame_range else None)
+    kinematic = bpy.path.abspath(settings.kinematic_path) if settings.kinematic_path else ""
     return BakeOptions(policy=policy_choice(settings), seed=settings.seed, pushes=pushes,
                        random_pushes=random, frame_range=frame_range,
-                       in_place=settings.use_in_place, bones=mapping_dict(settings))
+                       in_place=settings.use_in_place, bones=mapping_dict(settings),
+                       assist=settings.assist,
+                       mode=MODE_KINEMATIC if settings.mode == "KINEMATIC" else MODE_PHYSICS,
+                       kinematic_model=kinematic or POLICY_AUTO)
 
 
 CLASSES = (PIB_PG_push, PIB_PG_joint, PIB_PG_settings)

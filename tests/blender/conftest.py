@@ -19,6 +19,11 @@ for p in (ROOT, ROOT / "tests"):
         sys.path.insert(0, str(p))
 
 
+def pytest_configure(config):
+    config.addinivalue_line("markers", "extension_build: builds the extension zip and installs "
+                            "it in a bare bpy venv (in the normal suite; ~10-20 s once cached)")
+
+
 @pytest.fixture(scope="session", autouse=True)
 def registered_addon():
     import blender_addon
@@ -32,3 +37,14 @@ def registered_addon():
 def empty_scene():
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     yield
+
+
+@pytest.fixture
+def scene(tmp_path):
+    """The Bandai walk (keys every 30 frames) saved as a .blend: (path, armature, its keys)."""
+    from rigs import action_state, bandai_rig
+
+    obj = bandai_rig(30)
+    path = tmp_path / "walk.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    return path, obj.name, action_state(obj)

@@ -11,6 +11,8 @@ from blender_addon.blender import action_io
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 BANDAI_WALK = DATA / "bandai" / "dataset-2_walk_normal_001.bvh"
+BANDAI_LONG_WALK = DATA / "bandai" / "dataset-2_walk_elderly_004.bvh"  # 15.5 s
+TINY_KINEMATIC = DATA / "kinematic" / "tiny_kinematic.onnx"
 CMU_FBX = DATA / "cmu" / "07_01_cmu.fbx"
 
 
@@ -38,10 +40,10 @@ def thin_keys(obj, every: int, first: float = 1.0, scale: float = 1.0) -> None:
         fc.update()
 
 
-def bandai_rig(every: int = 30, fps: int = 30):
-    """The Bandai walk imported by Blender's BVH importer (30 fps), keys every ``every`` frames
-    after retiming the clip to ``fps`` (the motion keeps its speed)."""
-    bpy.ops.import_anim.bvh(filepath=str(BANDAI_WALK), update_scene_fps=True,
+def bandai_rig(every: int = 30, fps: int = 30, path: Path = BANDAI_WALK):
+    """A Bandai walk (9 s by default) imported by Blender's BVH importer (30 fps), keys every
+    ``every`` frames after retiming the clip to ``fps`` (the motion keeps its speed)."""
+    bpy.ops.import_anim.bvh(filepath=str(path), update_scene_fps=True,
                             update_scene_duration=True)
     obj = bpy.context.active_object
     bpy.context.scene.render.fps, bpy.context.scene.render.fps_base = fps, 1.0
@@ -75,3 +77,23 @@ def dense_values(obj, action=None) -> dict[tuple[str, int], np.ndarray]:
         fc.keyframe_points.foreach_get("co", co)
         out[(fc.data_path, fc.array_index)] = co.reshape(-1, 2)
     return out
+
+
+def move_hips_key(obj, frame: float, delta_world) -> None:
+    """Move the hips key at ``frame`` by ``delta_world`` (world units) by editing its location
+    keys (the rig's root bone is constant and the object unrotated, as the importer makes it)."""
+    hips = obj.pose.bones["Hips"]
+    rest = np.array(hips.bone.matrix_local.to_3x3())
+    delta_local = rest.T @ np.asarray(delta_world, dtype=np.float64)
+    for fc in curves_of(obj):
+        if fc.data_path == 'pose.bones["Hips"].location':
+            key = next(k for k in fc.keyframe_points if abs(k.co[0] - frame) < 1e-3)
+            key.co[1] += delta_local[fc.array_index]
+            key.handle_left[1] += delta_local[fc.array_index]
+            key.handle_right[1] += delta_local[fc.array_index]
+            fc.update()
+
+
+def hips_world(obj, frame: float) -> np.ndarray:
+    bpy.context.scene.frame_set(int(frame))
+    return np.array(obj.matrix_world @ obj.pose.bones["Hips"].head)

@@ -116,3 +116,16 @@ def test_keys_on_unmapped_bones_only_are_not_keys():
         if "joint_Root" not in fc.data_path:
             fc.keyframe_points.clear()
     bake_fails("found 0")
+
+
+@pytest.mark.parametrize("options, needle", [
+    (BakeOptions(policy="tracker", assist=1.5), "assist must be between 0 and 1, got 1.5"),
+    (BakeOptions(policy="tracker", mode="dance"), "mode 'dance' is not one of physics, "
+     "kinematic"),
+])
+def test_bad_bake_options_are_refused_before_anything_runs(options, needle):
+    obj = bandai_rig(30)
+    before = scene_state()
+    with pytest.raises(ValueError, match=needle):
+        bake(bpy.context.scene, obj, options)
+    assert scene_state() == before and not obj.physics_inbetween.report_json

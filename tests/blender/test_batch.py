@@ -11,20 +11,12 @@ from pathlib import Path
 
 import bpy
 import pytest
-from rigs import action_state, bandai_rig
+from rigs import action_state
 
 from blender_addon.batch import main, parse_random, split_argv
 from blender_addon.blender.bake_options import RandomPushSpec
 
 BATCH = Path(__file__).resolve().parents[2] / "blender_addon" / "batch.py"
-
-
-@pytest.fixture
-def scene(tmp_path):
-    obj = bandai_rig(30)
-    path = tmp_path / "walk.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
-    return path, obj.name, action_state(obj)
 
 
 def run_script(*args, tmp_path):
