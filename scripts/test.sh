@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # The whole test suite: lint, then pytest with the real bpy wheel, MuJoCo and ONNX Runtime
-# (core, CLI, Blender add-on), then the trainer's tests in a venv with torch and rsl_rl.
+# (core, CLI, Blender add-on on bpy 5.0.1), then the Blender tests on bpy 4.2, 4.5 and 5.3, then
+# the trainer's tests in a venv with torch and rsl_rl.
 # Extra arguments go to both pytest runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/_venv.sh .venv-test -e ".[test,blender]"
 .venv-test/bin/ruff check blender_addon trainer tests scripts
 .venv-test/bin/python -m pytest -q --ignore=tests/trainer "$@"
+bash scripts/test_blender_versions.sh "$@"
 source scripts/_venv.sh .venv-train -e ".[test,trainer]"
 .venv-train/bin/python -m pytest -q tests/trainer "$@"
