@@ -3,7 +3,9 @@
 Assist: a wrench on the pelvis pulling the simulated root towards the keys' root trajectory
 (position and orientation, PD), scaled by ``assist`` in [0, 1] and capped in body weights. Its
 horizontal gains are low (the root answers like a 0.36 Hz spring damped over 2 s), so a push
-still visibly moves the character, while the vertical and upright terms keep it standing;
+still visibly moves the character, while the stiff vertical term (about 1.6 Hz) and the upright
+term keep it standing tall (a softer vertical gain, 30 N/m per kg, let the key tracker sink into
+a crawl with the hips at 0.7 of their height, which no fall detector flags);
 ``assist = 0`` applies nothing at all.
 Feasibility: per key interval, whether the key was reached, the assist it needed, and a plain
 suggestion where no body could cover the distance in the time given.
@@ -33,8 +35,8 @@ class AssistGains:
 
     kp_pos: float = 5.0  # N/m per kg, horizontal: low, so pushes show
     kd_pos: float = 0.5  # N·s/m per kg, horizontal
-    kp_height: float = 30.0  # N/m per kg, vertical: holds the pelvis up
-    kd_height: float = 5.0  # N·s/m per kg, vertical
+    kp_height: float = 100.0  # N/m per kg, vertical: holds the pelvis up, not just off the floor
+    kd_height: float = 10.0  # N·s/m per kg, vertical
     kp_rot: float = 6.0  # N·m/rad per kg
     kd_rot: float = 0.8  # N·m·s/rad per kg
     max_force_bw: float = 1.0  # cap on |force| in body weights
