@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -126,6 +127,10 @@ def cmd_split(args) -> int:
     return 0
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def cmd_train(args) -> int:
     import torch
 
@@ -154,6 +159,8 @@ def cmd_train(args) -> int:
         print(f"training {todo} iterations of {cfg.ppo.num_steps_per_env} x "
               f"{cfg.env.num_envs} x {size} steps on {env.bank.num_frames} frames "
               f"({len(env.bank.names)} clips) -> {run_dir}")
+    # SIGTERM (a batch scheduler, `kill`, a background job that ignores Ctrl-C) saves like Ctrl-C
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         trainer.learn(todo)
     except KeyboardInterrupt:

@@ -180,3 +180,34 @@ def test_gates_read_the_figures_of_two_evaluations(policy, tmp_path):
     lines = r.stdout.strip().splitlines()
     assert len(lines) == 2 + len(rows)  # header, separator, one line per gate
     assert all(f"| {figure} |" in r.stdout for figure in rows)
+
+
+def test_sigterm_saves_a_checkpoint_that_resumes(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from trainer_helpers import ROOT, tiny_config
+
+    cfg = tiny_config(tmp_path / "tiny.toml", run={"max_iterations": 1000, "save_interval": 500,
+                                                   "tensorboard": False})
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "trainer", "train", "--config", str(cfg),
+                             "--out", str(run_dir)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True,
+                            env={**os.environ, "PYTHONPATH": str(ROOT)})
+    for line in proc.stdout:  # wait for a finished iteration
+        if line.lstrip().startswith("it "):
+            break
+    proc.send_signal(signal.SIGTERM)
+    rest = proc.stdout.read()
+    assert proc.wait(timeout=120) == 130, rest
+    saved = run_dir / "interrupted.pt"
+    assert saved.is_file() and "interrupted" in rest
+    state = torch.load(saved, weights_only=True)
+    assert state["iteration"] >= 1
+    r = run_cli("train", "--resume", str(saved), "--out", str(tmp_path / "more"),
+                "--iterations", "1", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "more" / f"model_{state['iteration'] + 1}.pt").is_file()
