@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 SPEC_VERSION = 1
 METADATA_KEY = "physics_inbetween.policy_spec"
@@ -89,3 +90,21 @@ class PolicySpec:
         if self.conventions != expected.conventions:
             out.append(f"conventions {self.conventions}, expected {expected.conventions}")
         return out
+
+
+def open_onnx_session(path: Path, error: type[Exception], what: str):
+    """A single-threaded CPU ONNX Runtime session on ``path`` (deterministic and cheap at batch
+    1) and its custom metadata; a missing or unreadable file raises ``error`` naming it."""
+    if not path.is_file():
+        raise error(f"{what} file {path} does not exist")
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    opts.log_severity_level = 3
+    try:
+        session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own types for corrupt files
+        raise error(f"{path} is not a readable ONNX model: {exc}") from exc
+    return session, session.get_modelmeta().custom_metadata_map

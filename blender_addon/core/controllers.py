@@ -13,7 +13,14 @@ from typing import Protocol
 
 import numpy as np
 
-from .contract import INPUT_NAME, METADATA_KEY, OUTPUT_NAME, PolicyError, PolicySpec
+from .contract import (
+    INPUT_NAME,
+    METADATA_KEY,
+    OUTPUT_NAME,
+    PolicyError,
+    PolicySpec,
+    open_onnx_session,
+)
 
 
 class Controller(Protocol):
@@ -41,20 +48,7 @@ class OnnxPolicy:
 
     def __init__(self, path: str | Path, expected: PolicySpec):
         path = Path(path)
-        if not path.is_file():
-            raise PolicyError(f"policy file {path} does not exist")
-        import onnxruntime as ort
-
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = 1  # deterministic and cheap at batch 1
-        opts.inter_op_num_threads = 1
-        opts.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(str(path), opts,
-                                                providers=["CPUExecutionProvider"])
-        except Exception as exc:  # onnxruntime raises its own types for corrupt files
-            raise PolicyError(f"{path} is not a readable ONNX model: {exc}") from exc
-        meta = self.session.get_modelmeta().custom_metadata_map
+        self.session, meta = open_onnx_session(path, PolicyError, "policy")
         if METADATA_KEY not in meta:
             raise PolicyError(f"{path} has no Physics In-between policy spec in its metadata "
                               f"(key {METADATA_KEY!r}); was it exported by `trainer export`?")

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .clip import CanonicalClip
-from .contract import CONVENTIONS, METADATA_KEY, PolicyError
+from .contract import CONVENTIONS, METADATA_KEY, PolicyError, open_onnx_session
 from .keyframes import Keyframes
 from .rotations import (
     heading_angle,
@@ -198,20 +198,7 @@ class KinematicModel:
 
     def __init__(self, path: str | Path, expected: KinematicSpec | None = None):
         path = Path(path)
-        if not path.is_file():
-            raise KinematicModelError(f"kinematic model file {path} does not exist")
-        import onnxruntime as ort
-
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = 1
-        opts.inter_op_num_threads = 1
-        opts.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(str(path), opts,
-                                                providers=["CPUExecutionProvider"])
-        except Exception as exc:  # onnxruntime raises its own types for corrupt files
-            raise KinematicModelError(f"{path} is not a readable ONNX model: {exc}") from exc
-        meta = self.session.get_modelmeta().custom_metadata_map
+        self.session, meta = open_onnx_session(path, KinematicModelError, "kinematic model")
         if KINEMATIC_METADATA_KEY not in meta:
             what = ("a physics policy (use it with --mode physics / --policy)"
                     if METADATA_KEY in meta else "not a Physics In-between kinematic model")
