@@ -60,7 +60,8 @@ def parse_pushes(spec: str | None):
     return [parse_push(s) for s in spec.split(";") if s.strip()], None
 
 
-def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, model, layout):
+def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, model, layout,
+             assist=0.0):
     humanoid = default_humanoid()
     clip = CanonicalClip(root, rot, 30.0, humanoid.skeleton, name)
     keys = keys_every(clip, interval_s)
@@ -68,7 +69,7 @@ def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, m
     engine_keys = dense_keys(keys) if controller.observation == "tracking" else keys
     t0 = time.perf_counter()
     res = inbetween(engine_keys, controller=controller, humanoid=humanoid, pushes=pushes,
-                    random_push_seed=push_seed, seed=seed)
+                    random_push_seed=push_seed, seed=seed, assist=assist)
     wall = time.perf_counter() - t0
     sim = res.sim_clip
     n = sim.num_frames
@@ -96,7 +97,7 @@ def kinematic_figures(model_path: str | Path, every: ClipSet, clips: ClipSet,
 def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
              pushes: str | None = None, baseline: str = "tracker", split: str = "",
              max_clips: int = 0, seed: int = 0, progress=None, min_seconds: float = 0.0,
-             kinematic_model: str | None = None) -> dict:
+             kinematic_model: str | None = None, assist: float = 0.0) -> dict:
     clips: ClipSet = load_clips(data)
     every = clips
     if split:
@@ -122,7 +123,7 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
     for role, i in (progress(work) if progress else work):
         fig, reward, phase = run_clip(clips.names[i], clips.root_pos_m[i],
                                       clips.local_quat_wxyz[i], runs[role], interval_s,
-                                      push_list, push_seed, seed, model, layout)
+                                      push_list, push_seed, seed, model, layout, assist)
         r = results.setdefault(role, {"per_clip": [], "reward": [], "phase": []})
         r["per_clip"].append(fig)
         r["reward"].append(reward)
@@ -131,7 +132,7 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
                "controllers": {role: runs[role].name for role in runs},
                "interval_s": interval_s, "pushes": pushes or "none", "seed": seed,
                "data": str(data), "split": split or None,
-               "min_seconds": min_seconds}
+               "min_seconds": min_seconds, "assist": assist}
     for role, r in results.items():
         phase, reward = np.concatenate(r["phase"]), np.concatenate(r["reward"])
         metrics[role] = {"aggregate": aggregate(r["per_clip"]), "per_clip": r["per_clip"],

@@ -211,3 +211,14 @@ def test_sigterm_saves_a_checkpoint_that_resumes(tmp_path):
                 "--iterations", "1", "--quiet")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "more" / f"model_{state['iteration'] + 1}.pt").is_file()
+
+
+def test_evaluate_passes_the_assist_to_the_engine(tmp_path):
+    from trainer.evaluate import evaluate
+
+    falls = {}
+    for assist in (0.0, 1.0):
+        m = evaluate("baseline", str(WALK), tmp_path / str(assist), assist=assist)
+        assert m["assist"] == assist
+        falls[assist] = m["policy"]["aggregate"]["fall_rate"]
+    assert falls == {0.0: 1.0, 1.0: 0.0}  # the key tracker falls on its own, not when assisted
