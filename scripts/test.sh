@@ -2,7 +2,7 @@
 # The whole test suite: lint, then pytest with the real bpy wheel, MuJoCo and ONNX Runtime
 # (core, CLI, Blender add-on on bpy 5.0.1), then the Blender tests on bpy 4.2, 4.5 and 5.3, then
 # the trainer's tests in a venv with torch and rsl_rl.
-# Extra arguments go to both pytest runs.
+# Extra arguments go to every pytest run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/_venv.sh .venv-test -e ".[test,blender]"

@@ -84,12 +84,14 @@ def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, m
 
 
 def kinematic_figures(model_path: str | Path, every: ClipSet, clips: ClipSet,
-                      interval_s: float) -> dict:
+                      interval_s: float, split: str = "") -> dict:
     """The kinematic model's evaluation beside slerp on ``clips``; L2P is normalised over the
-    other clips of ``every`` (the training split), or over ``clips`` if there are none."""
+    split's training clips in ``every`` (without a split: the clips of ``every`` not
+    evaluated), or over ``clips`` if there are none."""
     from .kinematic.evaluate import run_evaluate
 
-    rest = [n for n in every.names if n not in set(clips.names)]
+    held_out = set(read_split(split)["validation"]) if split else set(clips.names)
+    rest = [n for n in every.names if n not in held_out]
     return run_evaluate(model_path, every.select(rest) if rest else clips, clips,
                         default_humanoid().skeleton, interval_s, log=lambda *_: None)
 
@@ -138,7 +140,8 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
         metrics[role] = {"aggregate": aggregate(r["per_clip"]), "per_clip": r["per_clip"],
                          "figure3_reward_by_phase": binned_curve(phase, reward)}
     if kinematic_model:
-        metrics["kinematic"] = kinematic_figures(kinematic_model, every, clips, interval_s)
+        metrics["kinematic"] = kinematic_figures(kinematic_model, every, clips, interval_s,
+                                                 split)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))

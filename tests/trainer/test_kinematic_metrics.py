@@ -9,8 +9,8 @@ import pytest
 import torch
 from fixture_paths import DATA
 
+from trainer.cli import main
 from trainer.kinematic import metrics
-from trainer.kinematic.cli import main
 
 torch.set_num_threads(1)
 TINY = DATA / "kinematic" / "tiny_kinematic.onnx"
@@ -65,15 +65,18 @@ def test_penetration_is_the_depth_under_the_planted_height_in_mm():
     assert out["penetration_mean_mm"] == pytest.approx(5.0)
 
 
-def test_evaluate_writes_metrics_and_the_results_page_for_model_and_slerp(tmp_path):
+def test_trainer_kinematic_evaluate_writes_metrics_and_its_section_of_the_results_page(
+        tmp_path):
     names = sorted(p.stem for p in (DATA / "bandai").glob("*.bvh"))
     split = tmp_path / "split.json"
     split.write_text(json.dumps({"validation": [n for n in names if "elderly_004" in n],
                                  "training": [n for n in names if "elderly_004" not in n]}))
     md = tmp_path / "results.md"
-    assert main(["evaluate", "--model", str(TINY), "--data", str(DATA / "bandai"), "--split",
-                 str(split), "--out", str(tmp_path), "--train-log", "", "--results-md",
-                 str(md)]) == 0
+    md.write_text("# Results\n\n## Physics\n\nkept\n\n## Kinematic in-betweener\n\nold\n\n"
+                  "## Later\n\nalso kept\n")
+    assert main(["kinematic", "evaluate", "--model", str(TINY), "--data", str(DATA / "bandai"),
+                 "--split", str(split), "--out", str(tmp_path), "--train-log", "",
+                 "--results-md", str(md)]) == 0
     res = json.loads((tmp_path / "metrics.json").read_text())["kinematic"]
     ev = res["evaluation"]
     assert ev["clips"] == 1 and ev["gaps"] == 15 and ev["gap_frames"] == 30
@@ -82,4 +85,30 @@ def test_evaluate_writes_metrics_and_the_results_page_for_model_and_slerp(tmp_pa
             ev["methods"][m])
     assert ev["methods"]["slerp"]["L2Q"] > 0.1  # slerp over 1 s gaps is far from the mocap
     assert res["speed"]["frames"] == 301
-    assert "| L2Q (global quaternions) ↓ |" in md.read_text()
+    page = md.read_text()
+    assert "| L2Q (global quaternions) ↓ |" in page and "old" not in page
+    assert page.index("## Physics") < page.index("## Kinematic in-betweener") < page.index(
+        "## Later") and "kept\n" in page and "also kept\n" in page
+    assert page.count("## Kinematic in-betweener") == 1
+    assert "python -m trainer kinematic evaluate --model" in page  # the exact command
+    assert (tmp_path / "kinematic-error-over-gap.png").is_file()
+
+
+def test_physics_evaluate_puts_the_kinematic_models_figures_beside_slerp_in_its_metrics(
+        tmp_path):
+    names = sorted(p.stem for p in (DATA / "bandai").glob("*.bvh"))
+    split = tmp_path / "split.json"
+    split.write_text(json.dumps({"validation": [n for n in names if "elderly_004" in n],
+                                 "training": [n for n in names if "elderly_004" not in n]}))
+    out = tmp_path / "ev"
+    assert main(["evaluate", "--policy", "baseline", "--data", str(DATA / "bandai"), "--split",
+                 str(split), "--kinematic-model", str(TINY), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["policy"]["aggregate"]["clips"] == 1
+    ev = m["kinematic"]["evaluation"]
+    assert ev["clips"] == 1 and ev["gaps"] == 15
+    for x in ("model", "slerp"):
+        assert all(np.isfinite(ev["methods"][x][k]) for k in ("L2P", "L2Q", "NPSS",
+                                                              "skate_mm_per_frame"))
+    assert ev["methods"]["model"]["L2Q"] != ev["methods"]["slerp"]["L2Q"]
+    assert (out / "kinematic-error-over-gap.png").read_bytes()[:4] == b"\x89PNG"

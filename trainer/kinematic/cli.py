@@ -1,6 +1,8 @@
-"""``python -m trainer.kinematic {prepare,train,export,evaluate}``: thin adapters.
+"""``python -m trainer kinematic {prepare,train,export,evaluate}`` (``trainer.cli`` hands
+``kinematic ...`` here; ``python -m trainer.kinematic ...`` is the same): thin adapters.
 
-Exit codes: 0 success, 2 bad input (one line on stderr).
+Exit codes: 0 success, 2 bad input (one line on stderr). ``train`` checkpoints
+``OUT/last.pt`` every ``--checkpoint-every`` steps; ``--resume OUT/last.pt`` continues it.
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ def build_parser(prog: str = "python -m trainer.kinematic") -> argparse.Argument
                         "OUT/train_log.json")
     _add_fields(tr, TrainConfig)
     _add_fields(tr, ModelConfig)
+    tr.add_argument("--resume", default=None, metavar="CKPT", help="continue from a resumable "
+                    "checkpoint (OUT/last.pt, written every --checkpoint-every steps); give the "
+                    "same options as the first call")
     ex = sub.add_parser("export", help="export a checkpoint to ONNX (contract in the metadata) "
                         "and check parity with torch on real gaps")
     ex.add_argument("--checkpoint", default=f"{DEFAULT_OUT}/model.pt")
@@ -60,8 +65,9 @@ def build_parser(prog: str = "python -m trainer.kinematic") -> argparse.Argument
     ev.add_argument("--out", default=DEFAULT_OUT, help="folder for metrics.json and the plot")
     ev.add_argument("--train-log", default=f"{DEFAULT_OUT}/train_log.json",
                     help="training log to quote (skipped if missing)")
-    ev.add_argument("--results-md", default="docs/kinematic-results.md",
-                    help="results page to write ('' to skip); its plot goes beside it")
+    ev.add_argument("--results-md", default="docs/results.md",
+                    help="results page whose 'Kinematic in-betweener' section to write ('' to "
+                    "skip); its plot goes beside it")
     return p
 
 
@@ -82,9 +88,7 @@ def cmd_train(args) -> int:
     tcfg = from_overrides(TrainConfig, {f.name: (tuple(vals[f.name]) if isinstance(
         vals[f.name], list) else vals[f.name]) for f in fields(TrainConfig)})
     mcfg = from_overrides(ModelConfig, {f.name: vals[f.name] for f in fields(ModelConfig)})
-    log = run_train(tcfg, mcfg)
-    log["command"] = args.command_line
-    (Path(tcfg.out) / "train_log.json").write_text(json.dumps(log, indent=1))
+    run_train(tcfg, mcfg, resume=args.resume, command=args.command_line)
     return 0
 
 
@@ -126,6 +130,7 @@ def cmd_evaluate(args) -> int:
     tl = Path(args.train_log) if args.train_log else None
     res = run_evaluate(args.model, train, val, default_humanoid().skeleton, args.interval,
                        train_log=tl if tl and tl.is_file() else None)
+    res |= {"data": args.data, "evaluate_command": args.command_line}
     write_outputs(res, args.out, args.results_md or None)
     print(json.dumps({k: v for k, v in res.items() if k in ("evaluation", "speed", "acceptance")}
                      | {"evaluation": {"methods": res["evaluation"]["methods"]}}, indent=1))

@@ -23,8 +23,10 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    data: str = "runs/kinematic/bandai.npz"
-    """Clips: a cache written by ``trainer.data.save_cache`` (.npz) or a folder of BVH files."""
+    data: str = "cache/bandai.npz"
+    """Clips: a cache written by ``trainer.data.save_cache`` (.npz; the physics trainer's
+    ``python -m trainer prepare ... --out cache/bandai.npz`` is the same) or a folder of BVH
+    files."""
     split: str = "trainer/splits/bandai_split.json"
     """Split file; if it does not exist, ``trainer.data.make_split`` of the clip names."""
     out: str = "runs/kinematic"
@@ -69,6 +71,8 @@ class TrainConfig:
     made steps ~10x slower)."""
     eval_every: int = 500
     """Steps between validation losses in the log."""
+    checkpoint_every: int = 250
+    """Steps between resumable checkpoints (``OUT/last.pt``); 0: none."""
 
 
 def from_overrides(cls, values: dict):

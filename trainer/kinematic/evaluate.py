@@ -160,5 +160,9 @@ def run_evaluate(model_path, train_clips, val_clips, skeleton, interval_s: float
     if train_log is not None:
         tl = json.loads(Path(train_log).read_text())
         res["training"] = {k: tl[k] for k in ("wall_time_s", "threads", "steps", "train_clips",
-                                              "command") if k in tl}
+                                              "commands", "command", "resumed_at_step") if k in tl}
+        res["training"]["out"] = tl.get("train_cfg", {}).get("out", "runs/kinematic")
+        val = [r["val"]["pos"] for r in tl.get("history", []) if "val" in r]
+        if val:  # step 0 is the untrained net, i.e. exactly slerp
+            res["training"]["val_pos_l1_m_first_last"] = [val[0], val[-1]]
     return res

@@ -104,6 +104,6 @@ def write_licence_note(model_path: str | Path) -> Path:
         "(<https://creativecommons.org/licenses/by-nc/4.0/>). Attribution: \"Bandai-Namco "
         "Research Motion Dataset, © 2022 Bandai Namco Research Inc.\". It may not be used "
         "commercially. The code that trained and runs it is the project's own (GPL-3.0-or-later)."
-        "\n\nMade with `python -m trainer.kinematic train` and `... export`; figures in "
-        "`docs/kinematic-results.md`.\n")
+        "\n\nMade with `python -m trainer kinematic train` and `... export`; figures in "
+        "`docs/results.md` (section \"Kinematic in-betweener\").\n")
     return note

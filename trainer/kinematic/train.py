@@ -96,9 +96,61 @@ def validation_batches(clips, skeleton, gap: int, limit: int = 1024) -> list[Bat
     return out
 
 
-def run_train(cfg: TrainConfig, model_cfg: ModelConfig, log=print, clips=None) -> dict:
+def _schedule(cfg: TrainConfig):
+    """Linear warm-up to ``cfg.lr``, then cosine decay to 1 % of it at ``cfg.steps``."""
+    return lambda s: min(1.0, (s + 1) / cfg.warmup) * (
+        0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(s / max(cfg.steps, 1), 1.0))))
+
+
+def _model_entries(net: KinematicNet, cfg: TrainConfig, model_cfg: ModelConfig,
+                   skeleton) -> dict:
+    """What ``load_checkpoint`` (and so the export) needs from a checkpoint."""
+    return {"state_dict": net.state_dict(), "model_cfg": asdict(model_cfg),
+            "train_cfg": asdict(cfg), "skeleton_offsets_m": skeleton.offsets_m.tolist(),
+            "skeleton_end_offsets_m": skeleton.end_offsets_m.tolist(),
+            "foot_pitch_rad": float(skeleton.foot_pitch_rad)}
+
+
+def save_state(path: Path, step: int, net, opt, sched, rng: np.random.Generator,
+               progress: dict, cfg: TrainConfig, model_cfg: ModelConfig, skeleton) -> None:
+    """A resumable checkpoint (written to a temporary file, then renamed over ``path``):
+    the model entries plus the step, optimiser, schedule, both random states and ``progress``
+    (the log so far: history, window, wall_s, commands)."""
+    state = _model_entries(net, cfg, model_cfg, skeleton) | {
+        "step": step, "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+        "numpy_rng": json.dumps(rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
+        "progress": json.dumps(progress)}
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    tmp.replace(path)
+
+
+def load_state(path: str | Path, net, opt, sched, rng: np.random.Generator
+               ) -> tuple[int, dict]:
+    """Restore ``save_state``'s checkpoint into the given objects; returns (step, progress)."""
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    if "optimizer" not in state:
+        raise ValueError(f"{path} is not a resumable checkpoint (no optimiser state); "
+                         "resume from OUT/last.pt")
+    net.load_state_dict(state["state_dict"])
+    opt.load_state_dict(state["optimizer"])
+    sched.load_state_dict(state["scheduler"])
+    rng.bit_generator.state = json.loads(state["numpy_rng"])
+    torch.set_rng_state(state["torch_rng"])
+    if "progress" in state:
+        return int(state["step"]), json.loads(state["progress"])
+    return int(state["step"]), {  # written before "progress" held the log
+        "history": json.loads(state["history"]), "window": json.loads(state["window"]),
+        "wall_s": float(state["wall_s"]), "commands": []}
+
+
+def run_train(cfg: TrainConfig, model_cfg: ModelConfig, log=print, clips=None,
+              resume: str | Path | None = None, command: str | None = None) -> dict:
     """Train and save ``model.pt`` and ``train_log.json`` in ``cfg.out``; returns the log.
-    ``clips``: (training ClipSet, validation ClipSet or None), instead of reading ``cfg.data``."""
+    ``clips``: (training ClipSet, validation ClipSet or None), instead of reading ``cfg.data``.
+    Every ``cfg.checkpoint_every`` steps ``OUT/last.pt`` holds a resumable state; ``resume``
+    (such a file) continues from it, bit for bit as if uninterrupted. ``command``: the command
+    line, kept in the log (with those of earlier calls when resumed)."""
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -111,18 +163,24 @@ def run_train(cfg: TrainConfig, model_cfg: ModelConfig, log=print, clips=None) -
     offsets = torch.from_numpy(skeleton.offsets_m).float()
     planted = torch.from_numpy(sampler.planted_m).float()
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / cfg.warmup) * (
-        0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(s / max(cfg.steps, 1), 1.0)))))
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, _schedule(cfg))
     vbatches = [to_torch(b) for b in validation_batches(val, skeleton, cfg.fixed_gap)] \
         if val is not None else []
-    history, window = [], []
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    done, prog = 0, {"history": [], "window": [], "wall_s": 0.0, "commands": []}
+    if resume is not None:
+        done, prog = load_state(resume, net, opt, sched, rng)
+    history, window, wall_before = prog["history"], prog["window"], prog["wall_s"]
+    commands = prog["commands"] + ([command] if command else [])
     log(f"{len(train)} training clips ({sampler.lengths.sum()} frames), "
         f"{len(val) if val is not None else 0} validation clips; "
         f"{sum(p.numel() for p in net.parameters())} parameters; setup "
-        f"{time.perf_counter() - t0:.1f} s")
-    if vbatches:  # step 0: the untrained net is exactly the keys' interpolation
+        f"{time.perf_counter() - t0:.1f} s" + (f"; resumed at step {done}" if done else ""))
+    if vbatches and not done:  # step 0: the untrained net is exactly the keys' interpolation
         history.append({"step": 0, "val": mean_losses(net, vbatches, offsets, planted, cfg)})
-    for step in range(1, cfg.steps + 1):
+    wall = lambda: wall_before + time.perf_counter() - t0  # noqa: E731
+    for step in range(done + 1, cfg.steps + 1):
         gap = cfg.fixed_gap if rng.random() < cfg.fixed_gap_share else int(
             rng.integers(cfg.gap_frames[0], cfg.gap_frames[1] + 1))
         b = to_torch(sampler.sample(rng, cfg.batch, gap, cfg.gap_frames, cfg.same_spacing_share,
@@ -135,26 +193,26 @@ def run_train(cfg: TrainConfig, model_cfg: ModelConfig, log=print, clips=None) -
         sched.step()
         window.append({k: float(v.detach()) for k, v in loss.items()})
         if step % cfg.eval_every == 0 or step == cfg.steps:
-            row = {"step": step, "wall_s": round(time.perf_counter() - t0, 1),
+            row = {"step": step, "wall_s": round(wall(), 1),
                    "train": {k: float(np.mean([w[k] for w in window])) for k in window[0]}}
             window = []
             if vbatches:
                 row["val"] = mean_losses(net, vbatches, offsets, planted, cfg)
             history.append(row)
             log(json.dumps(row))
-    wall = time.perf_counter() - t0
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.save({"state_dict": net.state_dict(), "model_cfg": asdict(model_cfg),
-                "train_cfg": asdict(cfg), "skeleton_offsets_m": skeleton.offsets_m.tolist(),
-                "skeleton_end_offsets_m": skeleton.end_offsets_m.tolist(),
-                "foot_pitch_rad": float(skeleton.foot_pitch_rad)}, out / "model.pt")
-    result = {"wall_time_s": round(wall, 1), "threads": cfg.threads, "steps": cfg.steps,
+        if cfg.checkpoint_every and (step % cfg.checkpoint_every == 0 or step == cfg.steps):
+            save_state(out / "last.pt", step, net, opt, sched, rng,
+                       {"history": history, "window": window, "wall_s": wall(),
+                        "commands": commands}, cfg, model_cfg, skeleton)
+    total = wall()
+    torch.save(_model_entries(net, cfg, model_cfg, skeleton), out / "model.pt")
+    result = {"wall_time_s": round(total, 1), "threads": cfg.threads, "steps": cfg.steps,
+              "resumed_at_step": done or None, "commands": commands,
               "train_clips": len(train), "validation_clips": len(val) if val is not None else 0,
               "split_rule": (split or {}).get("rule", "given clips"), "history": history,
               "train_cfg": asdict(cfg), "model_cfg": asdict(model_cfg)}
     (out / "train_log.json").write_text(json.dumps(result, indent=1))
-    log(f"trained {cfg.steps} steps in {wall:.0f} s; saved {out / 'model.pt'}")
+    log(f"trained {cfg.steps} steps in {total:.0f} s; saved {out / 'model.pt'}")
     return result
 
 
