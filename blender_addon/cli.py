@@ -30,6 +30,10 @@ def _parser() -> argparse.ArgumentParser:
     ib.add_argument("--kinematic-model", type=Path, default=None, metavar="FILE",
                     help="ONNX kinematic model for --mode kinematic; default: the bundled "
                          "blender_addon/assets/kinematic.onnx")
+    ib.add_argument("--reference", choices=("slerp", "kinematic"), default="slerp",
+                    help="physics mode: the dense motion the key tracker (or a tracking policy) "
+                         "follows between the keys: their slerp (default) or the learned "
+                         "kinematic in-betweener's motion (--kinematic-model or the bundled one)")
     ib.add_argument("--policy", default=None,
                     help="ONNX policy; default: the bundled policy if there is one, else the "
                          "non-learned key tracker; 'none' forces the key tracker")
@@ -59,7 +63,8 @@ def run_kinematic_cli(args: argparse.Namespace) -> int:
     physics_only = [name for name, used in (("--push", args.push),
                                             ("--random-pushes", args.random_pushes is not None),
                                             ("--assist", args.assist != 0.0),
-                                            ("--policy", args.policy is not None)) if used]
+                                            ("--policy", args.policy is not None),
+                                            ("--reference", args.reference != "slerp")) if used]
     if physics_only:
         raise ValueError(f"{', '.join(physics_only)} only apply to --mode physics; the "
                          "kinematic mode simulates nothing")
@@ -107,8 +112,15 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
     if policy_path not in (None, "none"):
         humanoid = default_humanoid()
         controller = OnnxPolicy(policy_path, expected_spec(humanoid))
+    reference = None
+    if args.reference == "kinematic":
+        from .core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
+        from .core.reference import kinematic_reference
+
+        reference = kinematic_reference(keys, KinematicModel(args.kinematic_model
+                                                             or DEFAULT_KINEMATIC_FILE))
     result = inbetween(keys, controller=controller, humanoid=humanoid, pushes=pushes,
-                       random_push_seed=args.random_pushes, seed=args.seed,
+                       random_push_seed=args.random_pushes, seed=args.seed, reference=reference,
                        out_fps=loaded.clip.fps, assist=args.assist,
                        key_frames=np.round(keys.times_s * loaded.clip.fps).astype(int))
     out = bvh_from_canonical(loaded, result.clip)
@@ -120,11 +132,12 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
             print(f"warning: {item['suggestion']}", file=sys.stderr)
     falls = ", ".join(f"{t:.2f} s" for t in rep.fall_times_s) or "none"
     print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.count} keys; "
-          f"{rep.controller}; falls: {falls}; mean key error "
+          f"{rep.controller} ({args.reference} reference); falls: {falls}; mean key error "
           f"{rep.to_dict()['mean_key_mpjpe_m'] * 100:.1f} cm; {rep.wall_time_s:.2f} s")
     if args.report:
         args.report.write_text(json.dumps({"input": str(args.input), "output": str(args.out),
-                                           "interval_s": args.interval, **rep.to_dict()},
+                                           "interval_s": args.interval,
+                                           "reference": args.reference, **rep.to_dict()},
                                           indent=1))
     return 0
 

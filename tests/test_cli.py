@@ -112,3 +112,25 @@ def test_help_runs_without_bpy_or_torch():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert "--random-pushes" in out.stdout
+
+
+def test_kinematic_reference_is_followed_and_recorded(tmp_path, capsys):
+    tiny = Path(__file__).parent / "data" / "kinematic" / "tiny_kinematic.onnx"
+    out = {}
+    for ref in ("slerp", "kinematic"):
+        args = [str(BANDAI_WALK), "--out", str(tmp_path / f"{ref}.bvh"), "--policy", "none",
+                "--reference", ref, "--kinematic-model", str(tiny),
+                "--report", str(tmp_path / f"{ref}.json")]
+        assert main(["inbetween", *args]) == 0
+        assert json.loads((tmp_path / f"{ref}.json").read_text())["reference"] == ref
+        out[ref] = read_bvh(tmp_path / f"{ref}.bvh").channel_values
+    assert f"({ref} reference)" in capsys.readouterr().out
+    assert out["slerp"].shape == out["kinematic"].shape
+    assert not (out["slerp"] == out["kinematic"]).all()
+
+
+def test_reference_is_refused_in_kinematic_mode(tmp_path, capsys):
+    code = main(["inbetween", str(BANDAI_WALK), "--out", str(tmp_path / "o.bvh"), "--mode",
+                 "kinematic", "--reference", "kinematic"])
+    assert code == 2 and "--reference" in capsys.readouterr().err
+    assert not (tmp_path / "o.bvh").exists()

@@ -64,6 +64,10 @@ def _parser() -> argparse.ArgumentParser:
                     "clips")
     ev.add_argument("--assist", type=float, default=0.0, metavar="A",
                     help="pelvis assist 0..1 for both controllers (0: the quality figures)")
+    ev.add_argument("--reference", choices=("slerp", "kinematic"), default="slerp",
+                    help="dense motion a tracking controller (the key tracker, a tracking "
+                         "policy) follows: the keys' slerp (the paper's baseline) or the learned "
+                         "kinematic in-betweener (--kinematic-model or the bundled one)")
     ev.add_argument("--min-seconds", type=float, default=3.0,
                     help="only clips at least this long (3.0, as the quality gates)")
     ev.add_argument("--max-clips", type=int, default=0, help="at most this many clips")
@@ -193,7 +197,7 @@ def cmd_evaluate(args) -> int:
     m = evaluate(args.policy, args.data, args.out, args.interval, args.pushes, args.baseline,
                  args.split, args.max_clips, args.seed, progress=_progress("evaluate"),
                  kinematic_model=args.kinematic_model, min_seconds=args.min_seconds,
-                 assist=args.assist)
+                 assist=args.assist, reference=args.reference)
     for role in ("policy", "baseline"):
         if isinstance(m.get(role), dict):  # "baseline" is None with --policy baseline
             a = m[role]["aggregate"]

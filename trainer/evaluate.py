@@ -22,8 +22,9 @@ from blender_addon.core.clip import CanonicalClip
 from blender_addon.core.controllers import KeyTracker, OnnxPolicy
 from blender_addon.core.defaults import default_humanoid, expected_spec
 from blender_addon.core.engine import inbetween
-from blender_addon.core.keyframes import Keyframes, keys_every
+from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematics import QposLayout
+from blender_addon.core.reference import kinematic_reference
 
 from .data import ClipSet, load_clips, read_split
 from .metrics import aggregate, binned_curve, clip_metrics, phase_of_frames
@@ -34,14 +35,6 @@ def make_controller(which: str):
     if which in ("baseline", "tracker"):
         return KeyTracker()
     return OnnxPolicy(which, expected_spec(default_humanoid()))
-
-
-def dense_keys(keys: Keyframes, fps: float = 30.0) -> Keyframes:
-    """The keys' interpolation at every frame, as keys (what a tracking policy is fed)."""
-    frames = int(round(keys.duration_s * fps))
-    t = keys.times_s[0] + np.arange(frames + 1) / fps
-    root, rot = keys.interpolate(t)
-    return Keyframes(t, root, rot, keys.skeleton)
 
 
 def parse_pushes(spec: str | None):
@@ -61,15 +54,17 @@ def parse_pushes(spec: str | None):
 
 
 def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, model, layout,
-             assist=0.0):
+             assist=0.0, kinematic=None):
     humanoid = default_humanoid()
     clip = CanonicalClip(root, rot, 30.0, humanoid.skeleton, name)
     keys = keys_every(clip, interval_s)
     key_frames = np.round(keys.times_s * 30).astype(int)
-    engine_keys = dense_keys(keys) if controller.observation == "tracking" else keys
+    # a tracking controller follows a dense reference: the learned one if given, else the
+    # engine's default (the keys' slerp for a tracking policy, as the paper's baseline)
+    reference = kinematic_reference(keys, kinematic) if kinematic is not None else None
     t0 = time.perf_counter()
-    res = inbetween(engine_keys, controller=controller, humanoid=humanoid, pushes=pushes,
-                    random_push_seed=push_seed, seed=seed, assist=assist)
+    res = inbetween(keys, controller=controller, reference=reference, humanoid=humanoid,
+                    pushes=pushes, random_push_seed=push_seed, seed=seed, assist=assist)
     wall = time.perf_counter() - t0
     sim = res.sim_clip
     n = sim.num_frames
@@ -99,7 +94,8 @@ def kinematic_figures(model_path: str | Path, every: ClipSet, clips: ClipSet,
 def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
              pushes: str | None = None, baseline: str = "tracker", split: str = "",
              max_clips: int = 0, seed: int = 0, progress=None, min_seconds: float = 0.0,
-             kinematic_model: str | None = None, assist: float = 0.0) -> dict:
+             kinematic_model: str | None = None, assist: float = 0.0,
+             reference: str = "slerp") -> dict:
     clips: ClipSet = load_clips(data)
     every = clips
     if split:
@@ -120,12 +116,20 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
     humanoid = default_humanoid()
     model = humanoid.compile()
     layout = QposLayout.of(humanoid, model)
+    learned = None
+    if reference == "kinematic":
+        from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
+
+        learned = KinematicModel(kinematic_model or DEFAULT_KINEMATIC_FILE)
+    elif reference != "slerp":
+        raise ValueError(f"--reference must be slerp or kinematic, got {reference!r}")
     results = {}
     work = [(role, i) for role in runs for i in range(len(clips))]
     for role, i in (progress(work) if progress else work):
         fig, reward, phase = run_clip(clips.names[i], clips.root_pos_m[i],
                                       clips.local_quat_wxyz[i], runs[role], interval_s,
-                                      push_list, push_seed, seed, model, layout, assist)
+                                      push_list, push_seed, seed, model, layout, assist,
+                                      learned)
         r = results.setdefault(role, {"per_clip": [], "reward": [], "phase": []})
         r["per_clip"].append(fig)
         r["reward"].append(reward)
@@ -134,7 +138,7 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
                "controllers": {role: runs[role].name for role in runs},
                "interval_s": interval_s, "pushes": pushes or "none", "seed": seed,
                "data": str(data), "split": split or None,
-               "min_seconds": min_seconds, "assist": assist}
+               "min_seconds": min_seconds, "assist": assist, "reference": reference}
     for role, r in results.items():
         phase, reward = np.concatenate(r["phase"]), np.concatenate(r["reward"])
         metrics[role] = {"aggregate": aggregate(r["per_clip"]), "per_clip": r["per_clip"],

@@ -23,6 +23,7 @@ from .humanoid import HumanoidModel, build_humanoid
 from .keyframes import Keyframes
 from .kinematics import forward_kinematics, qpos_to_pose
 from .observation import build_observation
+from .reference import slerp_reference
 from .rotations import heading_angle, wrap_angle
 from .sim import BatchSim, Push, random_pushes
 
@@ -73,6 +74,13 @@ class InbetweenResult:
     sim_clip: CanonicalClip  # at the control rate, on the humanoid's skeleton
 
 
+def _on_humanoid(keys: Keyframes, humanoid: HumanoidModel, t0: float) -> Keyframes:
+    """Keys on the humanoid's skeleton (root scaled by leg length), times from ``t0``."""
+    clip = CanonicalClip(keys.root_pos_m, keys.local_quat_wxyz, 1.0, keys.skeleton)
+    return Keyframes(keys.times_s - t0, clip.on_skeleton(humanoid.skeleton).root_pos_m,
+                     keys.local_quat_wxyz, humanoid.skeleton)
+
+
 def _start_state(sim: BatchSim, keys: Keyframes) -> tuple[np.ndarray, np.ndarray]:
     """qpos at the first key and qvel from the first key interval's interpolation."""
     dt = 1.0 / CONTROL_HZ
@@ -85,20 +93,29 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
                   humanoid: HumanoidModel | None = None, pushes: list[Push] | None = None,
                   random_push_seed: int | None = None, seed: int = 0, out_fps: float = 30.0,
                   min_hips_fraction: float = 0.45, assist: float = 0.0,
-                  key_frames: np.ndarray | None = None) -> Iterator[float | InbetweenResult]:
+                  key_frames: np.ndarray | None = None, reference: Keyframes | None = None
+                  ) -> Iterator[float | InbetweenResult]:
     """Yield progress in [0, 1] after each control step, then the result.
 
     ``assist`` in [0, 1]: the pelvis assist (0: fully physical, identical to no assist).
-    ``key_frames``: the user's frame number of each key, for the feasibility suggestions."""
+    ``key_frames``: the user's frame number of each key, for the feasibility suggestions.
+    ``reference``: a dense motion through the keys (``core.reference``) that a tracking
+    controller follows: the key tracker's PD targets and the assist's target, and a tracking
+    policy's observation. A tracking policy without one gets the keys' slerp (the paper's
+    baseline); a keys-only policy always sees the keys. Reports are always against the keys."""
     if not (np.isfinite(assist) and 0.0 <= assist <= 1.0):
         raise ValueError(f"assist must be between 0 and 1, got {assist}")
     t_start = time.perf_counter()
     controller = controller or KeyTracker()
     humanoid = humanoid or build_humanoid(keys.skeleton)
-    key_clip = CanonicalClip(keys.root_pos_m, keys.local_quat_wxyz, 1.0, keys.skeleton)
-    sim_keys = Keyframes(keys.times_s - keys.times_s[0],
-                         key_clip.on_skeleton(humanoid.skeleton).root_pos_m,
-                         keys.local_quat_wxyz, humanoid.skeleton)
+    sim_keys = _on_humanoid(keys, humanoid, keys.times_s[0])
+    observed = getattr(controller, "observation", None)
+    if reference is None and observed == "tracking":
+        reference = slerp_reference(keys)
+    # what the PD base and the assist follow; what the policy observes
+    motion = sim_keys if reference is None or observed == "keys" else _on_humanoid(
+        reference, humanoid, keys.times_s[0])
+    obs_keys = motion if observed == "tracking" else sim_keys
     schedule = list(pushes or [])
     if random_push_seed is not None:
         schedule += random_pushes(random_push_seed + seed, sim_keys.duration_s)
@@ -109,7 +126,7 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
             if p.body not in sim.body_id:
                 raise ValueError(f"push on unknown body {p.body!r}; bodies: "
                                  f"{', '.join(sim.body_id)}")
-        qpos0, qvel0 = _start_state(sim, sim_keys)
+        qpos0, qvel0 = _start_state(sim, motion)
         sim.reset(0, qpos0, qvel0)
         steps = int(round(sim_keys.duration_s * CONTROL_HZ))
         qpos_log = np.empty((steps + 1, sim.model.nq))
@@ -121,25 +138,25 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
         assist_bw = np.zeros(steps)
         if assist > 0.0:
             t_now = np.arange(steps) / CONTROL_HZ
-            ref_root, ref_rot = sim_keys.interpolate(t_now)
-            ref_root_next, _ = sim_keys.interpolate(t_now + 1.0 / CONTROL_HZ)
+            ref_root, ref_rot = motion.interpolate(t_now)
+            ref_root_next, _ = motion.interpolate(t_now + 1.0 / CONTROL_HZ)
             ref_vel = (ref_root_next - ref_root) * CONTROL_HZ
         t_next = (np.arange(steps) + 1.0) / CONTROL_HZ
-        _, base_rot = sim_keys.interpolate(t_next)
+        _, base_rot = motion.interpolate(t_next)
         base_ctrl_all = sim.actuators.ctrl_from_pose(base_rot)  # [steps, nu]
         # the key window at each step's start time; the nudge keeps a step that falls on a key
         # in that key's window despite rounding (t_next - 1/30 can land 1 ulp before it)
-        cur_all, nxt_all, tta_all = sim_keys.window(np.arange(steps) / CONTROL_HZ + 1e-9)
-        needs_obs = getattr(controller, "observation", None) is not None
+        cur_all, nxt_all, tta_all = obs_keys.window(np.arange(steps) / CONTROL_HZ + 1e-9)
+        needs_obs = observed is not None
         obs = np.zeros((1, 0), dtype=np.float32)
         for s in range(steps):
             base_ctrl = base_ctrl_all[s:s + 1]
             if needs_obs:
                 feats = features_from_datas(sim.model, sim.datas, sim.layout, sim.body_ids)
                 cur, nxt = cur_all[s:s + 1], nxt_all[s:s + 1]
-                obs = build_observation(feats, sim_keys.root_pos_m[cur],
-                                        sim_keys.local_quat_wxyz[cur], sim_keys.root_pos_m[nxt],
-                                        sim_keys.local_quat_wxyz[nxt], tta_all[s:s + 1])
+                obs = build_observation(feats, obs_keys.root_pos_m[cur],
+                                        obs_keys.local_quat_wxyz[cur], obs_keys.root_pos_m[nxt],
+                                        obs_keys.local_quat_wxyz[nxt], tta_all[s:s + 1])
             if assist > 0.0:
                 d = sim.datas[0]
                 hips = sim.body_id["Hips"]

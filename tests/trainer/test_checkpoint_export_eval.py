@@ -222,3 +222,19 @@ def test_evaluate_passes_the_assist_to_the_engine(tmp_path):
         assert m["assist"] == assist
         falls[assist] = m["policy"]["aggregate"]["fall_rate"]
     assert falls == {0.0: 1.0, 1.0: 0.0}  # the key tracker falls on its own, not when assisted
+
+
+def test_evaluate_with_the_learned_reference(tmp_path):
+    from trainer_helpers import ROOT
+
+    from trainer.evaluate import evaluate
+
+    tiny = ROOT / "tests" / "data" / "kinematic" / "tiny_kinematic.onnx"
+    m = {ref: evaluate("baseline", str(WALK), tmp_path / ref, reference=ref,
+                       kinematic_model=str(tiny) if ref == "kinematic" else None)
+         for ref in ("slerp", "kinematic")}
+    assert m["kinematic"]["reference"] == "kinematic"
+    a, b = (m[r]["policy"]["per_clip"][0]["inbetween_mpjpe_m"] for r in ("slerp", "kinematic"))
+    assert a != b
+    with pytest.raises(ValueError, match="slerp or kinematic"):
+        evaluate("baseline", str(WALK), tmp_path / "x", reference="spline")

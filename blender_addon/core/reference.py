@@ -1,0 +1,41 @@
+"""Dense references: keys at every control frame, for controllers that track a dense motion.
+
+The paper's baseline (a tracking policy) and the key tracker follow a dense reference; the
+keys-only policy does not need one. Two sources: the keys' slerp (root linear), as the paper's
+baseline is fed, or the learned kinematic in-betweener (issue 7), a natural motion through the
+same keys. No bpy or torch here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .keyframes import Keyframes
+
+REFERENCES = ("slerp", "kinematic")
+
+
+def slerp_reference(keys: Keyframes, fps: float = 30.0) -> Keyframes:
+    """The keys' interpolation at every frame from the first key to the last, as keys."""
+    frames = int(round(keys.duration_s * fps))
+    t = keys.times_s[0] + np.arange(frames + 1) / fps
+    root, rot = keys.interpolate(t)
+    return Keyframes(t, root, rot, keys.skeleton)
+
+
+def kinematic_reference(keys: Keyframes, model, fps: float = 30.0) -> Keyframes:
+    """The kinematic in-betweener's motion through ``keys`` (a ``KinematicModel``), as keys."""
+    clip = model.inbetween(keys, out_fps=fps).clip
+    t = keys.times_s[0] + np.arange(clip.num_frames) / fps
+    return Keyframes(t, clip.root_pos_m, clip.local_quat_wxyz, keys.skeleton)
+
+
+def dense_reference(keys: Keyframes, kind: str = "slerp", kinematic_model=None,
+                    fps: float = 30.0) -> Keyframes:
+    if kind == "slerp":
+        return slerp_reference(keys, fps)
+    if kind == "kinematic":
+        if kinematic_model is None:
+            raise ValueError("a kinematic reference needs a kinematic model")
+        return kinematic_reference(keys, kinematic_model, fps)
+    raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {kind!r}")
