@@ -506,6 +506,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default=None, help="ONNX policy; default: the bundled one if "
                    "there is one, else the non-learned key tracker; 'none': the key tracker")
     p.add_argument("--interval", type=float, default=1.0, help="seconds between keys (1)")
+    p.add_argument("--save-blend", type=Path, default=None, metavar="FILE",
+                   help="also save the scene (the bake assigned, the keyed and mocap actions "
+                        "kept) as this .blend")
     p.add_argument("--assist", type=float, default=0.0, help="pelvis assist 0..1 (0: fully "
                    "physical)")
     p.add_argument("--every", type=float, default=0.5, help="seconds between tiles (0.5)")
@@ -619,6 +622,11 @@ def run(args: argparse.Namespace) -> int:
     draw_labels(args.out, labels)
     print(f"{args.out}: {len(times)} x 2 tiles ({w_sheet}x{h_sheet} px); bake {t_bake:.1f} s, "
           f"render {t_render:.1f} s, total {time.perf_counter() - t_start:.1f} s")
+    if args.save_blend is not None:  # the baked result on the armature, as an animator opens it
+        action_io.assign(obj, physics, ident)
+        args.save_blend.parent.mkdir(parents=True, exist_ok=True)
+        bpy.ops.wm.save_as_mainfile(filepath=str(args.save_blend.resolve()))
+        print(f"saved {args.save_blend}")
     return 0
 
 

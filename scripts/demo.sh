@@ -1,9 +1,15 @@
 #!/usr/bin/env bash
-# The demo: in-between a bundled real clip (keys every 1 s) and write the result to out/.
+# The demo, in out/: in-between a bundled real clip (keys every 1 s) from the command line
+# (BVH in, BVH + report out), then the same in Blender (the bpy module): import the clip, keep
+# keys every 1 s, bake headless with the add-on, save the .blend and render a contact sheet
+# (Cycles on the CPU: the mocap above the bake). Extra arguments go to the contact sheet.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-source scripts/_venv.sh .venv -e .
+source scripts/_venv.sh .venv -e ".[blender]"
 mkdir -p out
-.venv/bin/python -m blender_addon inbetween blender_addon/assets/clips/dataset-2_walk_elderly_004.bvh \
-  --interval 1.0 --out out/demo_inbetween.bvh --report out/demo_report.json "$@"
-echo "wrote out/demo_inbetween.bvh and out/demo_report.json"
+clip=blender_addon/assets/clips/dataset-2_walk_elderly_004.bvh
+.venv/bin/python -m blender_addon inbetween "$clip" --interval 1.0 \
+  --out out/demo_inbetween.bvh --report out/demo_report.json
+.venv/bin/python scripts/contact_sheet.py "$clip" --interval 1.0 --every 0.5 --seconds 6 \
+  --samples 8 --size 240x320 --out out/demo_contact_sheet.png --save-blend out/demo.blend "$@"
+echo "wrote out/demo_inbetween.bvh, out/demo_report.json, out/demo.blend, out/demo_contact_sheet.png"
