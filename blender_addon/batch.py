@@ -2,17 +2,19 @@
 
     blender --background SCENE.blend --python blender_addon/batch.py -- --armature NAME \\
         --out OUT.blend [--mode physics|kinematic] [--policy FILE|none] [--assist A] \\
-        [--push SPEC ...] [--random-pushes SPEC] [--seed N] [--kinematic-model FILE] \\
-        [--in-place] [--rig PRESET] [--mapping PRESET.json] [--report R.json]
+        [--push SPEC ...] [--random-pushes SPEC] [--seed N] [--reference slerp|kinematic] \\
+        [--kinematic-model FILE] [--in-place] [--rig PRESET] [--mapping PRESET.json] \\
+        [--report R.json]
     python blender_addon/batch.py SCENE.blend --armature NAME --out OUT.blend ...  (bpy module)
 
 Exit code 0 on success; 2 with a one-line message on bad input (no such file or armature, an
 unmappable rig, too few keys, a bad push or assist, a corrupt or mismatched policy or kinematic
 model, physics options with ``--mode kinematic``); 3 if the simulation blew up; 1 on an
 unexpected error (with its traceback). Nothing is saved unless the bake succeeded. The output
-(and ``--report``) gives the assist used, its cost and the keys' feasibility (suggestions also
-as warnings on stderr), or the kinematic model's time. Under ``blender -b`` the code is passed
-on with ``sys.exit`` (an uncaught exception there would exit 0).
+(and ``--report``) gives the reference followed, the assist used, its cost and the keys'
+feasibility (suggestions also as warnings on stderr), or the kinematic model's time. Under
+``blender -b`` the code is passed on with ``sys.exit`` (an uncaught exception there would exit
+0).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from pathlib import Path
 PUSH_HELP = ("FRAME:BODY:DX,DY,DZ:NEWTONS[:DURATION_S], e.g. 61:Chest:1,0,0:250:0.2 (the "
              "scene frame where it starts; direction in Blender world axes)")
 MODES = ("physics", "kinematic")
+REFERENCES = ("slerp", "kinematic")
 RANDOM_HELP = ("SEED[:RATE_PER_S[:NEWTONS]]: random horizontal chest pushes, on average RATE "
                "a second (1/3) of NEWTONS (225)")
 
@@ -50,9 +53,13 @@ def parser(scene_open: bool) -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=MODES, default="physics", help="physics (default): "
                    "simulate between the keys; kinematic: the learned kinematic preview, no "
                    "physics (no policy, pushes or assist)")
+    p.add_argument("--reference", choices=REFERENCES, default=None,
+                   help="physics mode: the dense motion the key tracker (or a tracking policy) "
+                        "follows between the keys: their slerp (default) or the learned "
+                        "kinematic model's motion (--kinematic-model or the bundled one)")
     p.add_argument("--kinematic-model", type=Path, default=None, metavar="FILE",
-                   help="ONNX kinematic model for --mode kinematic; default: the bundled "
-                        "assets/kinematic.onnx")
+                   help="ONNX kinematic model for --mode kinematic or --reference kinematic; "
+                        "default: the bundled assets/kinematic.onnx")
     p.add_argument("--assist", type=float, default=0.0, metavar="A",
                    help="pelvis assist from 0 (fully physical, the default) to 1: pulls the "
                         "root towards the keys; its cost and the keys' feasibility are reported")
@@ -95,12 +102,14 @@ def options_from_args(args: argparse.Namespace, settings=None):
     if args.mode == "kinematic":
         physics_only = [name for name, used in (
             ("--push", args.push), ("--random-pushes", args.random_pushes is not None),
-            ("--assist", args.assist != 0.0), ("--policy", args.policy is not None)) if used]
+            ("--assist", args.assist != 0.0), ("--policy", args.policy is not None),
+            ("--reference", args.reference is not None)) if used]
         if physics_only:
             raise ValueError(f"{', '.join(physics_only)} only apply to --mode physics; the "
                              "kinematic mode simulates nothing")
-    elif args.kinematic_model is not None:
-        raise ValueError("--kinematic-model only applies to --mode kinematic")
+    elif args.kinematic_model is not None and args.reference != "kinematic":
+        raise ValueError("--kinematic-model only applies to --mode kinematic or --reference "
+                         "kinematic")
     pushes = []
     for spec in args.push:
         p = parse_push(spec)  # its time field is a frame here
@@ -116,7 +125,8 @@ def options_from_args(args: argparse.Namespace, settings=None):
                        in_place=args.in_place, bones=bones, rig=args.rig,
                        assist=args.assist, mode=args.mode,
                        kinematic_model=str(args.kinematic_model.resolve())
-                       if args.kinematic_model is not None else POLICY_AUTO)
+                       if args.kinematic_model is not None else POLICY_AUTO,
+                       reference=args.reference or "slerp")
 
 
 def run(args: argparse.Namespace, scene_open: bool) -> int:

@@ -7,7 +7,9 @@ before the end leaves the scene exactly as it was. Default: a new action ``<acti
 channels replaced by one key per frame, assigned to the armature; the original action is not
 touched. In place: the assigned action is overwritten and a copy ``<action>_keys`` keeps the
 keys. Either way "revert" reassigns the action holding them. Both modes share the reading,
-the rig mapping and the writing; only the motion between the keys differs.
+the rig mapping and the writing; only the motion between the keys differs. A physics bake's
+dense reference (the keys' slerp or the kinematic model's motion) is built from the very keys
+the engine gets.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from .bake_options import (
     BakeOptions,
     engine_kwargs,
     engine_pushes,
+    engine_reference,
     keys_in_range,
     load_controller,
     load_kinematic_model,
@@ -139,10 +142,13 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
         controller, humanoid, spec = load_controller(options.policy)
         pushes = engine_pushes(options, mapped.rig_map.axes_quat_wxyz, frames[0], fps,
                                keys.duration_s)
+        reference, notes = engine_reference(options, keys, frames, fps)
         t_read = time.perf_counter() - t0
         result = yield from _simulate(keys, engine_kwargs(options, controller, humanoid, pushes,
-                                                          frames))
-        summary = physics_summary(result.report.to_dict(), float(frames[0]), fps)
+                                                          frames, reference))
+        summary = physics_summary(result.report.to_dict(), float(frames[0]), fps,
+                                  options.reference, getattr(controller, "observation", None),
+                                  notes)
         policy = spec.summary() if spec is not None else controller.name
     t_sim = time.perf_counter() - t0 - t_read
 

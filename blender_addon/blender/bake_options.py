@@ -2,7 +2,8 @@
 
 ``BakeOptions`` is what the panel, the operator and the batch script fill in; pushes are given
 in scene frames and Blender world axes and converted here to the engine's seconds and canonical
-axes. Also: the key-spacing check the panel shows. The bake report's short form is in
+axes. Also: the dense reference a physics bake's tracking controller follows, and the
+key-spacing check the panel shows. The bake report's short form is in
 ``report_text``.
 No bpy; mujoco and onnxruntime are imported only when a controller, a kinematic model or the
 engine is made.
@@ -10,11 +11,13 @@ engine is made.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
+from ..core.kinematic_model import KinematicSpec
+from ..core.reference import REFERENCES
 from ..core.rotations import quat_rotate
 from ..core.skeleton import JOINT_NAMES
 
@@ -22,7 +25,11 @@ POLICY_AUTO, POLICY_TRACKER = "auto", "tracker"
 MODE_PHYSICS, MODE_KINEMATIC = "physics", "kinematic"
 MODES = (MODE_PHYSICS, MODE_KINEMATIC)
 OUTPUT_SUFFIX = {MODE_PHYSICS: "_physics", MODE_KINEMATIC: "_kinematic"}
+REFERENCE_SLERP, REFERENCE_KINEMATIC = REFERENCES
 DEFAULT_INTERVAL_S = (1.0, 1.0)  # what the non-learned key tracker is documented for
+KINEMATIC_INTERVAL_S: tuple[float, float] = next(
+    f.default for f in fields(KinematicSpec) if f.name == "key_interval_s")
+"""Key spacing the kinematic models are trained for (``KinematicSpec``'s default, 0.5–2 s)."""
 
 
 @dataclass(frozen=True)
@@ -74,12 +81,25 @@ class BakeOptions:
     """"physics" (simulate) or "kinematic" (the learned kinematic preview: no physics, so the
     policy, pushes and assist do not apply)."""
     kinematic_model: str = POLICY_AUTO
-    """"auto" (the bundled ``assets/kinematic.onnx``) or a kinematic model file path."""
+    """"auto" (the bundled ``assets/kinematic.onnx``) or a kinematic model file path: the
+    kinematic preview's model, and the learned reference's."""
+    reference: str = REFERENCE_SLERP
+    """Physics mode: the dense motion a tracking controller follows between the keys (the key
+    tracker's PD targets and the assist's target, a tracking policy's observation): "slerp" (the
+    keys' interpolation) or "kinematic" (the kinematic model's motion). A keys-only policy
+    ignores it."""
 
     def check(self) -> None:
-        """Raise ``ValueError`` on a mode or assist no bake accepts (before anything runs)."""
+        """Raise ``ValueError`` on a mode, reference or assist no bake accepts (before anything
+        runs)."""
         if self.mode not in MODES:
             raise ValueError(f"mode {self.mode!r} is not one of {', '.join(MODES)}")
+        if self.reference not in REFERENCES:
+            raise ValueError(f"reference {self.reference!r} is not one of "
+                             f"{', '.join(REFERENCES)}")
+        if self.mode == MODE_KINEMATIC and self.reference != REFERENCE_SLERP:
+            raise ValueError("a reference only applies to the physics mode; the kinematic mode "
+                             "simulates nothing")
         if not (np.isfinite(self.assist) and 0.0 <= self.assist <= 1.0):
             raise ValueError(f"assist must be between 0 and 1, got {self.assist:g}")
 
@@ -129,32 +149,51 @@ def load_controller(policy: str):
     return controller, humanoid, controller.spec
 
 
-def load_kinematic_model(choice: str):
+def load_kinematic_model(choice: str, purpose: str = "the kinematic preview"):
     """The ``KinematicModel`` for ``choice`` ("auto": the bundled file); raises
     ``KinematicModelError`` naming the file when it is missing or unusable."""
-    from ..core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel, KinematicModelError
+    from ..core import kinematic_model as km
 
     if not choice:
-        raise KinematicModelError("no kinematic model file chosen")
+        raise km.KinematicModelError("no kinematic model file chosen")
     if choice == POLICY_AUTO:
-        if not DEFAULT_KINEMATIC_FILE.is_file():
-            raise KinematicModelError(
-                f"the kinematic preview needs a model file: the bundled {DEFAULT_KINEMATIC_FILE} "
+        if not km.DEFAULT_KINEMATIC_FILE.is_file():
+            raise km.KinematicModelError(
+                f"{purpose} needs a model file: the bundled {km.DEFAULT_KINEMATIC_FILE} "
                 "is missing; choose a kinematic model file")
-        return KinematicModel(DEFAULT_KINEMATIC_FILE)
-    return KinematicModel(Path(choice))
+        return km.KinematicModel(km.DEFAULT_KINEMATIC_FILE)
+    return km.KinematicModel(Path(choice))
+
+
+def engine_reference(options: BakeOptions, keys, key_frames: np.ndarray, fps: float
+                     ) -> tuple[object | None, list[str]]:
+    """(the engine's ``reference``, warnings) for a physics bake of ``keys`` (the very keys the
+    engine gets). "slerp": None (the engine's own default: the keys' slerp for a tracking
+    policy, the keys for the key tracker, which interpolates them the same way); "kinematic":
+    the kinematic model's motion through the keys, and a warning naming the key frames whose
+    spacing the model was not trained for. Raises ``KinematicModelError`` on a missing or
+    unusable model."""
+    if options.reference != REFERENCE_KINEMATIC:
+        return None, []
+    from ..core.reference import kinematic_reference
+
+    model = load_kinematic_model(options.kinematic_model, "the learned reference")
+    spacing = key_spacing(key_frames, fps, tuple(model.spec.key_interval_s), "kinematic model")
+    notes = [f"learned reference: {spacing.warning()}"] if spacing.warning() else []
+    return kinematic_reference(keys, model), notes
 
 
 def engine_kwargs(options: BakeOptions, controller, humanoid, pushes: list,
-                  key_frames: np.ndarray) -> dict:
+                  key_frames: np.ndarray, reference=None) -> dict:
     """Keyword arguments of ``core.engine.run_inbetween`` (output at the control rate: the
     bake samples it at the scene's frames itself). ``key_frames`` Shape [K]: the keys' scene
-    frames, which the feasibility suggestions name."""
+    frames, which the feasibility suggestions name; ``reference``: ``engine_reference``'s."""
     from ..core.defaults import CONTROL_HZ
 
     return dict(controller=controller, humanoid=humanoid, pushes=pushes, seed=options.seed,
                 out_fps=float(CONTROL_HZ), assist=float(options.assist),
-                key_frames=np.round(np.asarray(key_frames, dtype=np.float64)).astype(int))
+                key_frames=np.round(np.asarray(key_frames, dtype=np.float64)).astype(int),
+                reference=reference)
 
 
 def keys_in_range(frames: np.ndarray, frame_range: tuple[float, float] | None) -> np.ndarray:
@@ -176,6 +215,8 @@ class KeySpacing:
     off_frames: tuple[float, ...]
     """Frames of the keys ending an interval outside the supported spacing."""
     supported_s: tuple[float, float]
+    trained: str = "policy"
+    """What was trained for ``supported_s`` (named in the warning)."""
 
     def warning(self) -> str:
         if not self.off_frames:
@@ -184,19 +225,35 @@ class KeySpacing:
         want = f"{lo:g} s" if lo == hi else f"{lo:g}–{hi:g} s"
         frames = ", ".join(f"{f:g}" for f in self.off_frames[:8])
         more = f" and {len(self.off_frames) - 8} more" if len(self.off_frames) > 8 else ""
-        return f"key spacing differs from the policy's {want} at frames {frames}{more}"
+        return f"key spacing differs from the {self.trained}'s {want} at frames {frames}{more}"
 
 
-def key_spacing(frames: np.ndarray, fps: float, supported_s: tuple[float, float] | None = None
-                ) -> KeySpacing:
+def key_spacing(frames: np.ndarray, fps: float, supported_s: tuple[float, float] | None = None,
+                trained: str = "policy") -> KeySpacing:
     """Count, range and mean interval of the keys; keys whose interval from the previous key is
     off the supported spacing by more than half a frame."""
     f = np.asarray(frames, dtype=np.float64)
     lo, hi = supported_s or DEFAULT_INTERVAL_S
     if len(f) == 0:
-        return KeySpacing(0, 0.0, 0.0, 0.0, (), (lo, hi))
+        return KeySpacing(0, 0.0, 0.0, 0.0, (), (lo, hi), trained)
     gaps = np.diff(f) / fps
     tol = 0.5 / fps
     off = tuple(float(x) for x in f[1:][(gaps < lo - tol) | (gaps > hi + tol)])
     mean = float(gaps.mean()) if len(gaps) else 0.0
-    return KeySpacing(len(f), float(f[0]), float(f[-1]), mean, off, (lo, hi))
+    return KeySpacing(len(f), float(f[0]), float(f[-1]), mean, off, (lo, hi), trained)
+
+
+def spacing_checks(frames: np.ndarray, fps: float, mode: str, reference: str,
+                   policy_interval_s: tuple[float, float] | None) -> tuple[KeySpacing, list[str]]:
+    """The panel's key summary and its warnings for a mode: the physics mode checks against the
+    policy's spacing (and, with the learned reference, the kinematic model's too); the kinematic
+    preview against the kinematic model's (``KINEMATIC_INTERVAL_S``)."""
+    if mode == MODE_KINEMATIC:
+        info = key_spacing(frames, fps, KINEMATIC_INTERVAL_S, "kinematic model")
+        return info, [info.warning()] if info.warning() else []
+    info = key_spacing(frames, fps, policy_interval_s)
+    out = [info.warning()] if info.warning() else []
+    if reference == REFERENCE_KINEMATIC:
+        ref = key_spacing(frames, fps, KINEMATIC_INTERVAL_S, "kinematic model").warning()
+        out += [f"learned reference: {ref}"] if ref else []
+    return info, out

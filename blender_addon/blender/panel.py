@@ -1,5 +1,5 @@
-"""View3D > Sidebar > "Physics In-between": keys, mode and assist, rig mapping, policy (or the
-kinematic model), output, pushes, report.
+"""View3D > Sidebar > "Physics In-between": keys, mode and assist, rig mapping, policy and
+reference (or the kinematic model), output, pushes, report.
 
 Drawing only reads: the key summary and the detected mapping are computed from the action's
 key frames and the bone names (cached by names), never by evaluating the scene.
@@ -12,9 +12,16 @@ from functools import lru_cache
 
 import bpy
 
-from ..core.kinematic_model import DEFAULT_KINEMATIC_FILE
+from ..core import kinematic_model
 from . import action_io
-from .bake_options import KeySpacing, key_spacing
+from .bake_options import (
+    MODE_KINEMATIC,
+    MODE_PHYSICS,
+    REFERENCE_KINEMATIC,
+    REFERENCE_SLERP,
+    KeySpacing,
+    spacing_checks,
+)
 from .mapping_logic import Detection, detect
 from .props import mapping_dict
 from .report_text import report_lines
@@ -39,8 +46,9 @@ def current_bones(obj) -> dict[str, str]:
     return table if table else detection(obj).bones
 
 
-def keys_summary(obj, scene) -> KeySpacing | None:
-    """Keys on the mapped bones of the action holding the keys; None without an action."""
+def keys_summary(obj, scene) -> tuple[KeySpacing, list[str]] | None:
+    """Keys on the mapped bones of the action holding the keys and the spacing warnings for the
+    chosen mode (and reference); None without an action."""
     from .bake import slot_for, source_action
     from .rig_read import key_frames
 
@@ -54,7 +62,9 @@ def keys_summary(obj, scene) -> KeySpacing | None:
     names = [b for b in bones.values() if b in obj.pose.bones]
     frames = key_frames(obj, source, slot, names, bones.get("Hips", ""))
     fps = scene.render.fps / scene.render.fps_base
-    return key_spacing(frames, fps, tuple(settings.policy_key_interval))
+    mode = MODE_KINEMATIC if settings.mode == "KINEMATIC" else MODE_PHYSICS
+    reference = REFERENCE_KINEMATIC if settings.reference == "KINEMATIC" else REFERENCE_SLERP
+    return spacing_checks(frames, fps, mode, reference, tuple(settings.policy_key_interval))
 
 
 class _Sub:
@@ -91,7 +101,7 @@ class PIB_PT_main(_Sub, bpy.types.Panel):
         else:
             box = layout.box()
             try:
-                info = keys_summary(obj, context.scene)
+                info, warnings = keys_summary(obj, context.scene)
             except ValueError as exc:  # a rig the mapping cannot read
                 box.alert = True
                 box.label(text=" ".join(str(exc).split()), icon="ERROR")
@@ -99,10 +109,10 @@ class PIB_PT_main(_Sub, bpy.types.Panel):
                 box.label(text=f"{info.count} keys, frames {info.first:g}–{info.last:g}",
                           icon="KEYFRAME")
                 box.label(text=f"every {info.mean_interval_s:.2f} s on average")
-                if info.warning():
+                for text in warnings:
                     row = box.row()
                     row.alert = True
-                    row.label(text=info.warning(), icon="ERROR")
+                    row.label(text=text, icon="ERROR")
         layout.prop(settings, "mode", expand=True)
         if settings.mode == "PHYSICS":
             layout.prop(settings, "assist", slider=True)
@@ -155,13 +165,7 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
         layout = self.layout
         settings = context.active_object.physics_inbetween
         if settings.mode == "KINEMATIC":
-            layout.label(text="Kinematic model (empty: the bundled one)")
-            layout.prop(settings, "kinematic_path", text="")
-            if not settings.kinematic_path and not DEFAULT_KINEMATIC_FILE.is_file():
-                row = layout.row()
-                row.alert = True
-                row.label(text=f"no bundled model {DEFAULT_KINEMATIC_FILE.name}: choose a file",
-                          icon="ERROR")
+            _kinematic_model_field(layout, settings)
             return
         layout.prop(settings, "policy_mode", expand=True)
         if settings.policy_mode == "FILE":
@@ -169,6 +173,20 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
         row = layout.row(align=True)
         row.label(text=settings.policy_summary or "not checked yet")
         row.operator("physics_inbetween.check_policy", text="", icon="CHECKMARK")
+        layout.prop(settings, "reference")
+        if settings.reference == "KINEMATIC":
+            _kinematic_model_field(layout, settings)
+
+
+def _kinematic_model_field(layout, settings) -> None:
+    """The kinematic model file (the preview's model, the learned reference's)."""
+    layout.label(text="Kinematic model (empty: the bundled one)")
+    layout.prop(settings, "kinematic_path", text="")
+    if not settings.kinematic_path and not kinematic_model.DEFAULT_KINEMATIC_FILE.is_file():
+        row = layout.row()
+        row.alert = True
+        row.label(text=f"no bundled model {kinematic_model.DEFAULT_KINEMATIC_FILE.name}: "
+                       "choose a file", icon="ERROR")
 
 
 class PIB_PT_output(_Sub, bpy.types.Panel):

@@ -1,5 +1,5 @@
 """Per-armature settings (``Object.physics_inbetween``): mode, mapping, policy or kinematic model,
-assist, output, pushes, report.
+the physics mode's reference, assist, output, pushes, report.
 
 ``bake_options(settings)`` turns them into the bpy-free ``BakeOptions`` the bake runs on.
 """
@@ -23,6 +23,8 @@ from .bake_options import (
     MODE_PHYSICS,
     POLICY_AUTO,
     POLICY_TRACKER,
+    REFERENCE_KINEMATIC,
+    REFERENCE_SLERP,
     BakeOptions,
     PushSpec,
     RandomPushSpec,
@@ -42,6 +44,16 @@ MODE_ITEMS = [
     ("KINEMATIC", "Kinematic preview", "a learned kinematic in-betweener: instant, no physics "
      "(no policy, pushes or assist)"),
 ]
+
+REFERENCE_ITEMS = [
+    ("SLERP", "Slerp of the keys", "follow the keys' interpolation between them (the root "
+     "linear, the joints slerped), as the key tracker and the paper's tracking baseline do"),
+    ("KINEMATIC", "Learned motion (kinematic model)", "follow the kinematic model's motion "
+     "through the keys (the kinematic model file below; empty: the bundled one)"),
+]
+REFERENCE_TIP = ("What the key tracker (its PD targets and the assist's target) or a tracking "
+                 "policy (its observation) follows between the keys. A keys-only policy sees the "
+                 "keys only and ignores it; the report is always against the keys")
 
 
 class PIB_PG_push(bpy.types.PropertyGroup):
@@ -64,8 +76,10 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
     mode: EnumProperty(name="Mode", items=MODE_ITEMS, default="PHYSICS")
     kinematic_path: StringProperty(
         name="Kinematic model", subtype="FILE_PATH",
-        description="ONNX kinematic model for the preview; empty: the bundled "
-                    "assets/kinematic.onnx")
+        description="ONNX kinematic model for the preview and the learned reference; empty: "
+                    "the bundled assets/kinematic.onnx")
+    reference: EnumProperty(name="Reference", items=REFERENCE_ITEMS, default="SLERP",
+                            description=REFERENCE_TIP)
     assist: FloatProperty(
         name="Assist", default=0.0, min=0.0, max=1.0, subtype="FACTOR",
         description="0 = fully physical. Up to 1: a force on the pelvis pulls the character "
@@ -126,12 +140,15 @@ def bake_options(settings) -> BakeOptions:
     frame_range = ((settings.frame_start, settings.frame_end)
                    if settings.use_frame_range else None)
     kinematic = bpy.path.abspath(settings.kinematic_path) if settings.kinematic_path else ""
+    physics = settings.mode != "KINEMATIC"
+    reference = (REFERENCE_KINEMATIC if physics and settings.reference == "KINEMATIC"
+                 else REFERENCE_SLERP)  # the preview simulates nothing: no reference
     return BakeOptions(policy=policy_choice(settings), seed=settings.seed, pushes=pushes,
                        random_pushes=random, frame_range=frame_range,
                        in_place=settings.use_in_place, bones=mapping_dict(settings),
                        assist=settings.assist,
-                       mode=MODE_KINEMATIC if settings.mode == "KINEMATIC" else MODE_PHYSICS,
-                       kinematic_model=kinematic or POLICY_AUTO)
+                       mode=MODE_PHYSICS if physics else MODE_KINEMATIC,
+                       kinematic_model=kinematic or POLICY_AUTO, reference=reference)
 
 
 CLASSES = (PIB_PG_push, PIB_PG_joint, PIB_PG_settings)

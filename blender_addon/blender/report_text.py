@@ -27,10 +27,16 @@ def _frames(frames) -> str:
     return ", ".join(f"{f:g}" for f in frames)
 
 
-def physics_summary(report: dict, first_frame: float, fps: float) -> dict:
+REFERENCE_TEXT = {"slerp": "slerp of the keys", "kinematic": "learned motion (kinematic model)"}
+
+
+def physics_summary(report: dict, first_frame: float, fps: float, reference: str = "slerp",
+                    observation: str | None = None, reference_warnings: list[str] = ()) -> dict:
     """The engine report (``InbetweenReport.to_dict()``): per-key error (cm) by frame, falls by
     frame, the assist used and its cost, and the feasibility of each key interval (its frames
-    are the scene frames the bake gave the engine)."""
+    are the scene frames the bake gave the engine); the dense reference asked for, whether the
+    controller followed it (a keys-only policy does not: ``observation`` "keys") and its
+    warnings."""
     keys = [{"frame": _frame(first_frame, k["time_s"], fps),
              "error_cm": round(100 * k["mpjpe_m"], 1),
              "root_error_cm": round(100 * k["root_error_m"], 1)} for k in report["keys"]]
@@ -40,6 +46,8 @@ def physics_summary(report: dict, first_frame: float, fps: float) -> dict:
                     "suggestion": f["suggestion"]} for f in report["feasibility"]]
     return {
         "mode": "physics", "controller": report["controller"], "seed": report["seed"],
+        "reference": reference, "reference_followed": observation != "keys",
+        "reference_warnings": list(reference_warnings),
         "wall_time_s": round(report["wall_time_s"], 3),
         "mean_key_error_cm": round(100 * report["mean_key_mpjpe_m"], 1),
         "fall_frames": [round(first_frame + t * fps, 1) for t in report["fall_times_s"]],
@@ -66,7 +74,18 @@ def warnings(summary: dict) -> list[str]:
     """What deserves a warning: the feasibility suggestions, or the kinematic model's notes."""
     if summary.get("mode") == "kinematic":
         return list(summary["warnings"])
+    return list(summary.get("reference_warnings", ())) + _suggestions(summary)
+
+
+def _suggestions(summary: dict) -> list[str]:
     return [f["suggestion"] for f in summary["feasibility"] if f["suggestion"]]
+
+
+def reference_line(summary: dict) -> str:
+    ref = summary.get("reference", "slerp")
+    text = f"reference: {REFERENCE_TEXT.get(ref, ref)}"
+    return text if summary.get("reference_followed", True) else (
+        text + " (not used: the policy sees the keys only)")
 
 
 def assist_line(summary: dict) -> str:
@@ -84,7 +103,7 @@ def outcome(summary: dict, total_s: float) -> str:
     falls = _frames(summary["fall_frames"]) or "none"
     bad = summary["infeasible_key_frames"]
     return (f"falls at frames {falls}; mean key error {summary['mean_key_error_cm']:.1f} cm; "
-            f"{assist_line(summary)}; "
+            f"{summary.get('reference', 'slerp')} reference; {assist_line(summary)}; "
             + (f"keys asking too much at frames {_frames(bad)}; " if bad else "")
             + f"{total_s:.2f} s")
 
@@ -109,6 +128,9 @@ def report_lines(summary: dict, width: int = 60) -> list[Line]:
     out.append(Line(f"falls at frames {falls}", True, "ERROR") if falls
                 else Line("no falls", icon="CHECKMARK"))
     out.append(Line(f"mean key error {summary['mean_key_error_cm']:.1f} cm"))
+    out.append(Line(reference_line(summary)))
+    out += [Line(w, True, "ERROR") for w in _wrapped(summary.get("reference_warnings", []),
+                                                      width)]
     out.append(Line(assist_line(summary), icon="FORCE_FORCE"))
     if summary["unreached_key_frames"]:
         out.append(Line(f"keys not reached: frames {_frames(summary['unreached_key_frames'])}",
@@ -116,7 +138,7 @@ def report_lines(summary: dict, width: int = 60) -> list[Line]:
     if summary["infeasible_key_frames"]:
         out.append(Line(f"keys asking too much: frames "
                         f"{_frames(summary['infeasible_key_frames'])}", True, "ERROR"))
-        out += [Line(t, True) for t in _wrapped(warnings(summary), width)]
+        out += [Line(t, True) for t in _wrapped(_suggestions(summary), width)]
     else:
         out.append(Line("every key within what a body can do", icon="CHECKMARK"))
     out += [Line(f"key {k['frame']:g}: {k['error_cm']:.1f} cm (root {k['root_error_cm']:.1f} cm)")
