@@ -129,7 +129,8 @@ def test_batch_kinematic_mode_bakes_prints_and_records_the_model_time(tmp_path, 
                  str(rep_path)]) == 0
     rep = json.loads(rep_path.read_text())
     assert rep["mode"] == "kinematic" and rep["model_time_s"] > 0
-    assert rep["timings_s"]["simulate_s"] >= rep["model_time_s"]
+    # the report rounds the model time to 0.1 ms; the phase timings are not rounded
+    assert rep["timings_s"]["simulate_s"] >= rep["model_time_s"] - 0.5e-4
     printed = capsys.readouterr().out
     assert f"kinematic preview, no physics; model time {rep['model_time_s']:.3f} s" in printed
     bpy.ops.wm.open_mainfile(filepath=str(out))
