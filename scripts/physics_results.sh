@@ -30,6 +30,7 @@ wait
 wait
 "$PY" -m trainer gates "$OUT/no_pushes" "$OUT/pushes" > "$OUT/gates.md"
 "$PY" -m trainer curves keys_sum=runs/keys_sum tracking_sum=runs/tracking_sum \
-    keys_product=runs/keys_product tracking_product=runs/tracking_product --out "$OUT/curves.png"
+    keys_product=runs/keys_product tracking_product=runs/tracking_product \
+    keys_product_lowterm=runs/keys_product_lowterm --out "$OUT/curves.png"
 cat "$OUT"/*.log | tr '\r' '\n' | grep -E '^ *(policy|baseline) \('  # past tqdm's bars
 cat "$OUT/gates.md"
