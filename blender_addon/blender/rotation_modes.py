@@ -8,6 +8,8 @@ Pure NumPy, no bpy: tested against ``mathutils`` in tests/blender.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..core.rotations import (
@@ -117,13 +119,20 @@ def _unwrap_near(a: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 def _continuous_euler(angles: np.ndarray) -> np.ndarray:
     """Per frame, choose between (a, b, c) and its twin (a + pi, pi - b, c + pi), each angle
-    shifted by whole turns, the one closest to the previous frame."""
-    out = angles.copy()
-    for t in range(1, len(out)):
-        prev = out[t - 1]
-        a = _unwrap_near(angles[t], prev)
-        twin = angles[t] + np.array([np.pi, 0.0, np.pi])
-        twin[1] = np.pi - angles[t][1]
-        b = _unwrap_near(twin, prev)
-        out[t] = a if np.abs(a - prev).sum() <= np.abs(b - prev).sum() else b
-    return out
+    shifted by whole turns, the one closest to the previous frame.
+
+    Sequential by nature, so on Python floats: NumPy's per-call cost on 3-vectors made this
+    loop the slowest part of writing keys (about 0.1 s of a 10 s clip's bake)."""
+    rows = angles.tolist()
+    turn = 2.0 * math.pi
+    prev = rows[0]
+    for t in range(1, len(rows)):
+        x, y, z = rows[t]
+        best, best_cost = None, math.inf
+        for cand in ((x, y, z), (x + math.pi, math.pi - y, z + math.pi)):
+            u = [c + turn * round((p - c) / turn) for c, p in zip(cand, prev)]
+            cost = abs(u[0] - prev[0]) + abs(u[1] - prev[1]) + abs(u[2] - prev[2])
+            if cost < best_cost:  # ties keep the first (the plain angles)
+                best, best_cost = u, cost
+        rows[t] = prev = best
+    return np.array(rows, dtype=angles.dtype).reshape(angles.shape)
