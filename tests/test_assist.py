@@ -32,22 +32,19 @@ def test_full_assist_carries_the_key_tracker_through_a_long_walk(path):
     assert 0.0 < cost["assist_mean_bw"] <= cost["assist_peak_bw"] <= 1.0 + 1e-9
     # upright, not merely "not fallen": a crouch held up by the assist (hips at 0.7 and head at
     # 0.6 of the mocap's, which the fall detector does not flag) must not pass for walking
-    head, hips = _heights_over_mocap(path)
+    head, hips = _heights_over_mocap(assisted.sim_clip, load_bvh_clip(path).clip)
     assert head.min() >= 0.75 and hips.min() >= 0.85
 
 
-def _heights_over_mocap(path):
-    """Simulated head and hips heights at assist 1 over the mocap's own, per frame."""
-    from blender_addon.core.defaults import default_humanoid
+def _heights_over_mocap(sim, mocap):
+    """Simulated head and hips heights over the mocap's own on the same skeleton, per frame."""
     from blender_addon.core.kinematics import forward_kinematics
     from blender_addon.core.skeleton import JOINT_NAMES
 
-    humanoid = default_humanoid()
-    clip = load_bvh_clip(path).clip.on_skeleton(humanoid.skeleton)
-    sim = inbetween(keys_every(clip, 1.0), humanoid=humanoid, assist=1.0).sim_clip
+    clip = mocap.on_skeleton(sim.skeleton)
     n = sim.num_frames
-    _, pos = forward_kinematics(humanoid.skeleton, sim.root_pos_m, sim.local_quat_wxyz)
-    _, ref = forward_kinematics(humanoid.skeleton, clip.root_pos_m[:n], clip.local_quat_wxyz[:n])
+    _, pos = forward_kinematics(sim.skeleton, sim.root_pos_m, sim.local_quat_wxyz)
+    _, ref = forward_kinematics(sim.skeleton, clip.root_pos_m[:n], clip.local_quat_wxyz[:n])
     head, hips = JOINT_NAMES.index("Head"), JOINT_NAMES.index("Hips")
     return pos[:, head, 2] / ref[:, head, 2], pos[:, hips, 2] / ref[:, hips, 2]
 
