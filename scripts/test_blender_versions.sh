@@ -9,6 +9,7 @@
 #
 # Environment: PIB_BPY_VENVS   folder for the venvs (default .venv-bpy in the repo)
 #              PIB_BPY_TARGETS which of them, space separated (default "bpy42 bpy45 bpy5x")
+#              PIB_DROP_VENVS  1: delete each venv once its tests ran (CI: ~1.5 GB each)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root="${PIB_BPY_VENVS:-.venv-bpy}"
@@ -66,5 +67,6 @@ for t in $targets; do
   end=$(date +%s)
   echo "== bpy $bpy_version: exit $rc, tests $((end - ready)) s (venv setup $((ready - start)) s)"
   [ "$rc" = 0 ] || status=$rc
+  if [ "${PIB_DROP_VENVS:-0}" = 1 ]; then rm -rf "${root:?}/$t"; fi
 done
 exit "$status"

@@ -3,8 +3,8 @@
 platform's and Python's, and one for this platform and Python that a separate venv, with this
 bpy but neither mujoco nor onnxruntime (nor this repository), installs with
 ``bpy.ops.extensions.package_install_files``, enables and bakes a real rig with, in a
-subprocess. That venv is made once per bpy version under ``build/extension-test/`` (a stamp
-file records it; ~40 s), so re-runs take ~20 s.
+subprocess. That venv links this bpy and its requirements from the test environment (no
+second ~1 GB install per bpy version).
 
 Part of the normal suite on purpose (CI runs it); ``-m "not extension_build"`` leaves it out.
 """
@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib.metadata
 import json
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -31,20 +32,39 @@ TAG = f"cp{sys.version_info.major}{sys.version_info.minor}"
 pytestmark = pytest.mark.extension_build
 
 
-def bare_venv() -> Path:
-    """A venv with only bpy (this version) and numpy (this version): no mujoco, no
-    onnxruntime, no editable install of this repository."""
-    bpy_v = importlib.metadata.version("bpy")
-    np_v = importlib.metadata.version("numpy")
-    venv = ROOT / "build" / "extension-test" / f"bare-bpy{bpy_v}-py{PY}"
-    python = venv / "bin" / "python"
-    stamp = venv / f".installed-bpy{bpy_v}-numpy{np_v}"
-    if not stamp.is_file():
-        subprocess.run([sys.executable, "-m", "venv", "--clear", str(venv)], check=True)
-        subprocess.run([str(python), "-m", "pip", "install", "-q", f"bpy=={bpy_v}",
-                        f"numpy=={np_v}"], check=True, timeout=600)
-        stamp.touch()
-    return python
+def _closure(name: str) -> list[importlib.metadata.Distribution]:
+    """``name``'s distribution and everything it requires (installed here), once each."""
+    seen: dict[str, importlib.metadata.Distribution] = {}
+    todo = [name]
+    while todo:
+        key = todo.pop().lower().replace("_", "-")
+        if key in seen:
+            continue
+        try:
+            dist = importlib.metadata.distribution(key)
+        except importlib.metadata.PackageNotFoundError:
+            continue  # an optional or other-platform requirement
+        seen[key] = dist
+        for req in dist.requires or []:
+            if "extra ==" not in req:
+                todo.append(re.split(r"[\s;<>=!~\[(]", req, maxsplit=1)[0])
+    return list(seen.values())
+
+
+def bare_venv(tmp: Path) -> Path:
+    """A venv under ``tmp`` whose site-packages holds only this bpy and what it requires
+    (numpy among them), linked from this environment: no mujoco, no onnxruntime, no editable
+    install of this repository. Links, not a second install: each bpy is ~1 GB on disk."""
+    venv = tmp / "bare"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    site = venv / "lib" / f"python{PY}" / "site-packages"
+    for dist in _closure("bpy"):
+        top = {Path(str(f)).parts[0] for f in dist.files or [] if not str(f).startswith("..")}
+        for name in top:
+            src = Path(dist.locate_file(name))
+            if src.exists() and not (site / name).exists():
+                (site / name).symlink_to(src)
+    return venv / "bin" / "python"
 
 
 def build(out: Path, *args: str) -> list[Path]:
@@ -109,7 +129,7 @@ def test_the_built_zip_holds_the_add_on_its_manifest_and_this_platforms_wheels(b
 
 def test_the_zip_installs_enables_and_bakes_in_a_bpy_without_mujoco_or_onnxruntime(
         built_zip, tmp_path):
-    python = bare_venv()
+    python = bare_venv(tmp_path)
     user = tmp_path / "user"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     done = subprocess.run([str(python), str(HERE / "extension_smoke.py"), str(built_zip),
