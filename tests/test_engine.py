@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -115,3 +116,23 @@ def test_spec_round_trips_through_json(default_humanoid):
     spec = expected_spec(default_humanoid, key_interval_s=(0.5, 2.0), notes="x")
     assert PolicySpec.from_json(spec.to_json()) == spec
     assert "0.5–2 s" in spec.summary()
+
+
+def test_a_spec_written_before_the_velocity_lead_existed_reads_as_no_lead(default_humanoid):
+    raw = json.loads(expected_spec(default_humanoid).to_json())
+    del raw["velocity_lead_s"]
+    assert PolicySpec.from_json(json.dumps(raw)).velocity_lead_s == 0.0
+
+
+def test_a_policys_velocity_lead_moves_its_pd_targets_in_the_engine(tmp_path, keys_3s,
+                                                                   default_humanoid):
+    """A zero-residual policy whose spec asks for a 0.1 s lead no longer reproduces the key
+    tracker: the engine leads the slerp's PD targets by the slerp's velocity."""
+    spec = expected_spec(default_humanoid, velocity_lead_s=0.1)
+    path = tmp_path / "zero_lead.onnx"
+    linear_policy(path, spec)
+    led = inbetween(keys_3s, controller=OnnxPolicy(path, expected_spec(default_humanoid)),
+                    humanoid=default_humanoid)
+    plain = inbetween(keys_3s, humanoid=default_humanoid)
+    gap_m = np.abs(led.sim_clip.root_pos_m - plain.sim_clip.root_pos_m).max()
+    assert gap_m > 0.01, gap_m

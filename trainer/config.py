@@ -41,6 +41,9 @@ class EnvConfig:
     PD targets = action_scale·action."""
     action_scale: float = 1.0
     """Radians per unit of action."""
+    velocity_lead_s: float = 0.0
+    """Residual base: PD targets lead the keys' slerp by this many seconds of its velocity
+    (``core.sim.lead_targets``; 0.1 = kd/kp, the PD then tracks the slerp's velocity too)."""
     action_clip: float = 3.0
     """Actions are clipped to ±this before scaling (keeps exploration noise finite)."""
     max_episode_s: float = 10.0

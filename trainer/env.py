@@ -28,7 +28,13 @@ from blender_addon.core.observation import (
 )
 from blender_addon.core.reward import additive_reward, imitation_reward
 from blender_addon.core.rotations import heading_angle, quat_slerp
-from blender_addon.core.sim import MAX_SPEED, BatchSim, SimulationBlowUp, random_pushes
+from blender_addon.core.sim import (
+    MAX_SPEED,
+    BatchSim,
+    SimulationBlowUp,
+    lead_targets,
+    random_pushes,
+)
 
 from .config import EnvConfig
 from .reference import ReferenceBank
@@ -131,11 +137,21 @@ class InbetweenEnv(VecEnv):
                            "critic": torch.from_numpy(privileged)}, batch_size=[self.num_envs])
 
     def base_ctrl(self) -> np.ndarray:
-        """The keys' slerp at t + 1/30 as PD targets [N, nu] (the engine's residual base)."""
-        t = self.k + 1
+        """The keys' slerp at t + 1/30 as PD targets [N, nu] (the engine's residual base), led
+        by ``velocity_lead_s`` of its velocity as the engine does."""
+        now = self._slerp_ctrl(self.k + 1)
+        lead = self.cfg.velocity_lead_s
+        if not lead:
+            return now
+        return lead_targets(now, self._slerp_ctrl(self.k), self._slerp_ctrl(self.k + 2),
+                            1.0 / CONTROL_HZ, lead)
+
+    def _slerp_ctrl(self, t: np.ndarray) -> np.ndarray:
+        """The keys' slerp at episode step ``t`` [N] as PD targets [N, nu]."""
         m = t // self.K
-        a = self.f0 + m * self.K
-        b = np.minimum(a + self.K, self.bank.start[self.clip] + self.bank.length[self.clip] - 1)
+        last = self.bank.start[self.clip] + self.bank.length[self.clip] - 1
+        a = np.minimum(self.f0 + m * self.K, last)  # the lead looks one step past the end
+        b = np.minimum(a + self.K, last)
         w = (t % self.K) / self.K
         rot = quat_slerp(self.bank.local_quat_wxyz[a], self.bank.local_quat_wxyz[b], w[:, None])
         return self.sim.actuators.ctrl_from_pose(rot)

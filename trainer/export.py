@@ -56,6 +56,7 @@ def spec_for(cfg: TrainConfig, iteration: int) -> PolicySpec:
     interval = (1 / 30, 1 / 30) if e.observation == "tracking" else tuple(e.key_interval_s)
     return expected_spec(default_humanoid(), action_mode=e.action_mode,
                          action_scale=float(e.action_scale), observation=e.observation,
+                         velocity_lead_s=float(e.velocity_lead_s),
                          key_interval_s=interval,
                          notes=f"trainer checkpoint after {iteration} PPO iterations")
 

@@ -37,6 +37,9 @@ class PolicySpec:
     physics_hz: int = 240
     key_interval_s: tuple[float, float] = (1.0, 1.0)
     """Smallest and largest key spacing the policy was trained for."""
+    velocity_lead_s: float = 0.0
+    """The residual base's PD targets lead the base motion by this many seconds of its velocity
+    (``core.sim.lead_targets``; kd/kp = 0.1 s makes the PD track the motion's velocity)."""
     observation: str = "keys"
     """"keys": the paper's keyframe state; "tracking": the baseline fed interpolated frames."""
     conventions: dict = field(default_factory=lambda: dict(CONVENTIONS))

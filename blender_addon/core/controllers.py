@@ -38,6 +38,7 @@ class KeyTracker:
 
     name = "key-tracker (non-learned)"
     observation = None  # needs no observation
+    velocity_lead_s = 0.0
 
     def act(self, obs: np.ndarray, base_ctrl: np.ndarray) -> np.ndarray:
         return base_ctrl
@@ -68,6 +69,7 @@ class OnnxPolicy:
             raise PolicyError(f"policy {path.name} does not fit this build: " + "; ".join(problems))
         self.name = f"policy {path.name}"
         self.observation = self.spec.observation
+        self.velocity_lead_s = float(self.spec.velocity_lead_s)
 
     def act(self, obs: np.ndarray, base_ctrl: np.ndarray) -> np.ndarray:
         action = self.session.run([OUTPUT_NAME], {INPUT_NAME: obs.astype(np.float32)})[0]

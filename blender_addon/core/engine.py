@@ -25,7 +25,7 @@ from .kinematics import forward_kinematics, qpos_to_pose
 from .observation import build_observation
 from .reference import slerp_reference
 from .rotations import heading_angle, wrap_angle
-from .sim import BatchSim, Push, random_pushes
+from .sim import BatchSim, Push, lead_targets, random_pushes
 
 
 class Cancelled(RuntimeError):
@@ -142,8 +142,13 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
             ref_root_next, _ = motion.interpolate(t_now + 1.0 / CONTROL_HZ)
             ref_vel = (ref_root_next - ref_root) * CONTROL_HZ
         t_next = (np.arange(steps) + 1.0) / CONTROL_HZ
-        _, base_rot = motion.interpolate(t_next)
-        base_ctrl_all = sim.actuators.ctrl_from_pose(base_rot)  # [steps, nu]
+        base_ctrl_all = sim.actuators.ctrl_from_pose(motion.interpolate(t_next)[1])  # [steps, nu]
+        lead_s = float(getattr(controller, "velocity_lead_s", 0.0))
+        if lead_s:
+            dt = 1.0 / CONTROL_HZ
+            base_ctrl_all = lead_targets(
+                base_ctrl_all, sim.actuators.ctrl_from_pose(motion.interpolate(t_next - dt)[1]),
+                sim.actuators.ctrl_from_pose(motion.interpolate(t_next + dt)[1]), dt, lead_s)
         # the key window at each step's start time; the nudge keeps a step that falls on a key
         # in that key's window despite rounding (t_next - 1/30 can land 1 ulp before it)
         cur_all, nxt_all, tta_all = obs_keys.window(np.arange(steps) / CONTROL_HZ + 1e-9)

@@ -95,6 +95,17 @@ class ActuatorLayout:
         return out
 
 
+def lead_targets(ctrl_now: np.ndarray, ctrl_prev: np.ndarray, ctrl_next: np.ndarray,
+                 dt_s: float, lead_s: float) -> np.ndarray:
+    """PD targets ``ctrl_now`` led by ``lead_s`` seconds of the base motion's velocity (central
+    difference of its targets ``dt_s`` before and after). With ``lead_s`` = kd/kp the position
+    actuators' ``kp(target - q) - kd q̇`` becomes ``kp(q̂ - q) + kd(q̂̇ - q̇)``: the damping pulls
+    towards the motion's velocity instead of towards rest (which stopped the legs mid-swing)."""
+    if lead_s == 0.0:
+        return ctrl_now
+    return ctrl_now + lead_s * (ctrl_next - ctrl_prev) / (2.0 * dt_s)
+
+
 class BatchSim:
     """``n`` characters of one humanoid, stepped at ``control_hz`` on ``threads`` threads."""
 

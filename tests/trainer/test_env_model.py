@@ -10,6 +10,7 @@ import pytest
 import torch
 from trainer_helpers import tiny_config
 
+from blender_addon.core.engine import run_inbetween
 from blender_addon.core.keyframes import Keyframes
 from blender_addon.core.observation import OBS_DIM, build_observation
 from blender_addon.core.reward import additive_reward, imitation_reward
@@ -34,10 +35,14 @@ def _engine_keys(env, i: int) -> Keyframes:
                      quat_normalize(b.local_quat_wxyz[frames]), _skeleton())
 
 
-def _skeleton():
+def _humanoid():
     from blender_addon.core.defaults import default_humanoid
 
-    return default_humanoid().skeleton
+    return default_humanoid()
+
+
+def _skeleton():
+    return _humanoid().skeleton
 
 
 def test_env_pd_base_and_observation_match_the_engine(cfg):
@@ -57,6 +62,51 @@ def test_env_pd_base_and_observation_match_the_engine(cfg):
                                      keys.root_pos_m[nxt], keys.local_quat_wxyz[nxt], tta)
             assert np.allclose(obs[i], want[0], atol=1e-5)
     env.close()
+
+
+class _BaseRecorder:
+    """A controller that records the residual base the engine hands it (and follows it)."""
+
+    name, observation, velocity_lead_s = "recorder", None, 0.1
+
+    def __init__(self):
+        self.bases = []
+
+    def act(self, obs, base_ctrl):
+        self.bases.append(base_ctrl[0].copy())
+        return base_ctrl
+
+
+def test_env_velocity_lead_matches_the_engines(cfg):
+    env = make_env(replace(cfg, env=replace(cfg.env, velocity_lead_s=0.1)))
+    plain = make_env(cfg)
+    i = 0
+    keys = _engine_keys(env, i)
+    recorder = _BaseRecorder()
+    *_, result = run_inbetween(keys, recorder, humanoid=_humanoid())
+    K = int(env.K[i])
+    for s in (0, 1, K - 1, K, K + 3):
+        env.k[:] = s
+        plain.f0[:], plain.K[:], plain.clip[:], plain.k[:] = env.f0, env.K, env.clip, s
+        assert np.allclose(env.base_ctrl()[i], recorder.bases[s], atol=1e-9)
+        assert not np.allclose(env.base_ctrl()[i], plain.base_ctrl()[i], atol=1e-3)
+    env.close()
+    plain.close()
+
+
+def test_velocity_lead_makes_the_zero_residual_pd_track_the_reference_better(cfg):
+    """The PD's damping pulls towards the reference's velocity instead of rest: with no policy
+    at all, the dense reference is tracked with a higher imitation reward over 10 steps."""
+    means = {}
+    for lead in (0.0, 0.1):
+        env = make_env(replace(cfg, env=replace(
+            cfg.env, observation="tracking", velocity_lead_s=lead, pushes=False,
+            low_reward=-1.0, failure_weight=0.0)))
+        rewards = [env.step(torch.zeros(env.num_envs, env.num_actions))[1].numpy()
+                   for _ in range(10)]
+        means[lead] = float(np.mean(rewards))
+        env.close()
+    assert means[0.1] > 1.3 * means[0.0], means
 
 
 def test_reference_scores_one_against_itself(cfg):
