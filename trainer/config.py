@@ -56,6 +56,11 @@ class EnvConfig:
     """Training reward: "product" (the ScaDiver reward, the figure every report uses) or
     "sum" (the same terms added, ``core.reward.additive_reward``). Logs and evaluation always
     report the product."""
+    velocity_kernel: float = 1.0
+    """k of the joint-velocity term in the training reward (ScaDiver's: 1). The 30 fps mocap's
+    joint velocities are noisy (frame-to-frame change ~1 (rad/s)², weighted), which alone held
+    the product near 0.1 per step; 0.1 (DeepMimic's scale) keeps the term without it dominating.
+    Logs and evaluation always report the product with k = 1."""
     low_reward: float = 0.1
     """Early termination when the reward averaged over ``low_reward_window_s`` drops below."""
     low_reward_window_s: float = 1.0
@@ -238,6 +243,9 @@ def _validate(cfg: TrainConfig) -> None:
     if e.num_envs < 1 or cfg.ppo.num_steps_per_env < 1 or cfg.run.save_interval < 1:
         raise ConfigError("config: env.num_envs, ppo.num_steps_per_env and run.save_interval "
                           "must be ≥ 1")
+    if not e.velocity_kernel > 0 or e.velocity_lead_s < 0:
+        raise ConfigError(f"config: env.velocity_kernel must be > 0 (got {e.velocity_kernel}) and "
+                          f"env.velocity_lead_s >= 0 (got {e.velocity_lead_s})")
     if e.action_scale <= 0 or cfg.policy.init_std <= 0:
         raise ConfigError("config: env.action_scale and policy.init_std must be > 0")
 

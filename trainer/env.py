@@ -26,7 +26,12 @@ from blender_addon.core.observation import (
     key_pose_features,
     sim_body_state,
 )
-from blender_addon.core.reward import additive_reward, imitation_reward
+from blender_addon.core.reward import (
+    RewardKernels,
+    additive_reward,
+    imitation_reward,
+    product_reward,
+)
 from blender_addon.core.rotations import heading_angle, quat_slerp
 from blender_addon.core.sim import (
     MAX_SPEED,
@@ -69,6 +74,7 @@ class InbetweenEnv(VecEnv):
         self.min_hips_m = cfg.fall_hips_fraction * rest_hips
         self.min_head_m = cfg.fall_head_fraction * rest_hips
         self.window = max(1, int(round(cfg.low_reward_window_s * CONTROL_HZ)))
+        self.kernels = RewardKernels(velocity=cfg.velocity_kernel)
         n = self.num_envs
         for name in INT_FIELDS:
             setattr(self, name, np.zeros(n, dtype=np.int64))
@@ -188,8 +194,8 @@ class InbetweenEnv(VecEnv):
         terms = imitation_reward(self.feats, b.features.take(g))
         bad = blown | ~np.isfinite(terms.total)
         imitation = np.where(bad, 0.0, terms.total)  # the reported figure, whatever trains
-        reward = imitation if self.cfg.reward == "product" else np.where(
-            bad, 0.0, additive_reward(terms))
+        train = product_reward if self.cfg.reward == "product" else additive_reward
+        reward = np.where(bad, 0.0, train(terms, self.kernels))
         self.stats["imitation_sum"] += float(imitation.sum())
         self.stats["env_steps"] += self.num_envs
         self.reward_hist[np.arange(self.num_envs), self.k % self.window] = reward

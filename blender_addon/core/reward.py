@@ -8,7 +8,7 @@ No bpy, mujoco or torch here.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -64,9 +64,16 @@ def imitation_reward(sim: Features, ref: Features, k: RewardKernels = RewardKern
     e_root = dp + 0.1 * dth + 0.01 * dv + 0.001 * dw
     e_com = np.sum((sim.com_m - ref.com_m) ** 2, axis=-1) + 0.1 * np.sum(
         (sim.com_vel - ref.com_vel) ** 2, axis=-1)
-    total = np.exp(-(k.pose * e_pose + k.velocity * e_vel + k.end_effector * e_ee
-                     + k.root * e_root + k.com * e_com))
-    return RewardTerms(e_pose, e_vel, e_ee, e_root, e_com, total)
+    terms = RewardTerms(e_pose, e_vel, e_ee, e_root, e_com, np.zeros_like(e_pose))
+    return replace(terms, total=product_reward(terms, k))
+
+
+def product_reward(terms: RewardTerms, k: RewardKernels = RewardKernels()) -> np.ndarray:
+    """``prod_i exp(-k_i e_i)`` of the errors in ``terms``: the reported figure with the default
+    kernels; training may soften one (``env.velocity_kernel``) and still report this."""
+    return np.exp(-(k.pose * terms.pose + k.velocity * terms.velocity
+                    + k.end_effector * terms.end_effector + k.root * terms.root
+                    + k.com * terms.com))
 
 
 # Shares of the additive variant (DeepMimic's kind of sum; pose first, then balance terms).

@@ -109,6 +109,21 @@ def test_velocity_lead_makes_the_zero_residual_pd_track_the_reference_better(cfg
     assert means[0.1] > 1.3 * means[0.0], means
 
 
+def test_a_softer_velocity_kernel_changes_the_training_reward_not_the_reported_one(cfg):
+    """Same seed, same motion: the reported imitation reward is identical, the training reward
+    with k_vel = 0.1 is higher than with ScaDiver's 1 (which equals the reported figure)."""
+    out = {}
+    for k in (1.0, 0.1):
+        env = make_env(replace(cfg, env=replace(cfg.env, velocity_kernel=k, pushes=False)))
+        rewards = sum(float(env.step(torch.zeros(env.num_envs, env.num_actions))[1].sum())
+                      for _ in range(5))
+        out[k] = (rewards, env.take_stats()["imitation_sum"])
+        env.close()
+    assert out[1.0][1] == pytest.approx(out[0.1][1], rel=1e-9)
+    assert out[1.0][0] == pytest.approx(out[1.0][1], rel=1e-5)
+    assert out[0.1][0] > 1.2 * out[1.0][0], out
+
+
 def test_reference_scores_one_against_itself(cfg):
     env = make_env(cfg)
     f = env.bank.features
