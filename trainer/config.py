@@ -57,10 +57,9 @@ class EnvConfig:
     "sum" (the same terms added, ``core.reward.additive_reward``). Logs and evaluation always
     report the product."""
     velocity_kernel: float = 1.0
-    """k of the joint-velocity term in the training reward (ScaDiver's: 1). The 30 fps mocap's
-    joint velocities are noisy (frame-to-frame change ~1 (rad/s)², weighted), which alone held
-    the product near 0.1 per step; 0.1 (DeepMimic's scale) keeps the term without it dominating.
-    Logs and evaluation always report the product with k = 1."""
+    """k of the joint-velocity term in the training reward (ScaDiver's: 1). Logs and evaluation
+    always report the product with k = 1. Measured: 0.1 (DeepMimic's scale) raised the
+    tracking run's training falls from 28 to 52 % within 100 iterations; the term steadies."""
     low_reward: float = 0.1
     """Early termination when the reward averaged over ``low_reward_window_s`` drops below."""
     low_reward_window_s: float = 1.0
