@@ -128,7 +128,8 @@ def binned_curve(phase: np.ndarray, values: np.ndarray, bins: int = 30) -> list[
 
 
 def aggregate(per_clip: list[dict]) -> dict:
-    """Means over clips of every numeric figure, plus the fall rate."""
+    """Means over clips of every numeric figure, plus the fall rate and the mean fall time of
+    the clips that fell."""
     out: dict = {"clips": len(per_clip)}
     if not per_clip:
         return out
@@ -137,4 +138,7 @@ def aggregate(per_clip: list[dict]) -> dict:
         values = [c.get(key) for c in per_clip]
         if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
             out[key] = float(np.mean(values))
+    if "fall_time_s" in per_clip[0]:  # over the clips that fell (None on the others)
+        times = [c["fall_time_s"] for c in per_clip if c["fall_time_s"] is not None]
+        out["fall_time_s"] = float(np.mean(times)) if times else None
     return out

@@ -112,3 +112,15 @@ def test_physics_evaluate_puts_the_kinematic_models_figures_beside_slerp_in_its_
                                                               "skate_mm_per_frame"))
     assert ev["methods"]["model"]["L2Q"] != ev["methods"]["slerp"]["L2Q"]
     assert (out / "kinematic-error-over-gap.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_mean_fall_time_counts_the_clips_that_fell_only():
+    from trainer.metrics import aggregate
+
+    clips = [{"fell": True, "fall_time_s": 1.0, "key_mpjpe_m": 0.1},
+             {"fell": False, "fall_time_s": None, "key_mpjpe_m": 0.3},
+             {"fell": True, "fall_time_s": 2.0, "key_mpjpe_m": 0.2}]
+    out = aggregate(clips)
+    assert out["fall_rate"] == 2 / 3 and out["fall_time_s"] == 1.5
+    assert out["key_mpjpe_m"] == pytest.approx(0.2)
+    assert aggregate(clips[1:2])["fall_time_s"] is None
