@@ -34,6 +34,13 @@ class EnvConfig:
     observation: str = "keys"
     """"keys": the paper's keyframe state; "tracking": the baseline, whose "keys" are the
     reference frames at t and t + 1/30 (same layout, dense)."""
+    reference: str = "mocap"
+    """What a policy observes and its PD base follows between keys: "mocap" (the keys, or the
+    dense mocap for "tracking": the paper's baseline) or "kinematic" (the learned in-betweener's
+    motion through keys every ``key_interval_s[0]`` from each clip's start, what the add-on feeds
+    a tracking policy). The reward always compares with the mocap."""
+    kinematic_model: str = ""
+    """ONNX kinematic in-betweener for ``reference = "kinematic"``; empty: the shipped one."""
     key_interval_s: tuple[float, float] = (1.0, 1.0)
     """Smallest and largest key spacing; each episode draws one uniformly (rounded to frames)."""
     action_mode: str = "residual"
@@ -163,6 +170,7 @@ SECTIONS = {"env": EnvConfig, "policy": PolicyConfig, "ppo": PpoConfig, "run": R
 CHOICES = {("env", "observation"): ("keys", "tracking"),
            ("env", "action_mode"): ("residual", "absolute"),
            ("env", "reward"): ("product", "sum"),
+           ("env", "reference"): ("mocap", "kinematic"),
            ("ppo", "schedule"): ("fixed", "adaptive")}
 
 
@@ -220,6 +228,11 @@ def config_from_dict(raw: dict, base_dir: Path | None = None) -> TrainConfig:
     if base_dir is not None and not Path(cfg.env.data).is_absolute():
         cfg = TrainConfig(env=_replace(cfg.env, data=str((base_dir / cfg.env.data).resolve())),
                           policy=cfg.policy, ppo=cfg.ppo, run=cfg.run)
+    if base_dir is not None and cfg.env.kinematic_model and not Path(
+            cfg.env.kinematic_model).is_absolute():
+        cfg = TrainConfig(env=_replace(cfg.env, kinematic_model=str(
+            (base_dir / cfg.env.kinematic_model).resolve())), policy=cfg.policy, ppo=cfg.ppo,
+            run=cfg.run)
     if base_dir is not None and cfg.env.split and not Path(cfg.env.split).is_absolute():
         cfg = TrainConfig(env=_replace(cfg.env, split=str((base_dir / cfg.env.split).resolve())),
                           policy=cfg.policy, ppo=cfg.ppo, run=cfg.run)

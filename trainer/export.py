@@ -58,7 +58,8 @@ def spec_for(cfg: TrainConfig, iteration: int) -> PolicySpec:
                          action_scale=float(e.action_scale), observation=e.observation,
                          velocity_lead_s=float(e.velocity_lead_s),
                          key_interval_s=interval,
-                         notes=f"trainer checkpoint after {iteration} PPO iterations")
+                         notes=f"trainer checkpoint after {iteration} PPO iterations, trained "
+                               f"on the {e.reference} reference")
 
 
 def actor_from_checkpoint(state: dict) -> tuple[TrainConfig, nn.Module]:

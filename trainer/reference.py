@@ -48,14 +48,17 @@ class ReferenceBank:
     names: tuple[str, ...]
     start: np.ndarray  # [C]
     length: np.ndarray  # [C]
-    root_pos_m: np.ndarray  # [F, 3]
-    local_quat_wxyz: np.ndarray  # [F, J, 4]
-    qpos: np.ndarray  # [F, nq]
+    root_pos_m: np.ndarray  # [F, 3]  what the policy observes and the PD base follows
+    local_quat_wxyz: np.ndarray  # [F, J, 4]  (the mocap, or ``observed``: see ``build``)
+    qpos: np.ndarray  # [F, nq]  the mocap's states: episode starts
     qvel: np.ndarray  # [F, nv]
-    features: Features  # [F]
+    features: Features  # [F]  the mocap's: the reward
 
     @staticmethod
-    def build(clips: ClipSet, model, layout) -> ReferenceBank:
+    def build(clips: ClipSet, model, layout, observed: ClipSet | None = None) -> ReferenceBank:
+        """``observed``: another motion of the same clips (frame for frame) for the policy to
+        observe and the PD base to follow, e.g. ``kinematic_motion``; the mocap stays what
+        episodes start from and the reward compares with."""
         qpos, qvel = [], []
         for root, rot in zip(clips.root_pos_m, clips.local_quat_wxyz):
             q, v = reference_qpos_qvel(model, layout, root, rot, CONTROL_FPS)
@@ -64,10 +67,37 @@ class ReferenceBank:
         length = np.array([len(r) for r in clips.root_pos_m])
         start = np.concatenate([[0], np.cumsum(length)[:-1]])
         qpos_all, qvel_all = np.concatenate(qpos), np.concatenate(qvel)
-        return ReferenceBank(clips.names, start, length, np.concatenate(clips.root_pos_m),
-                             np.concatenate(clips.local_quat_wxyz), qpos_all, qvel_all,
+        seen = observed or clips
+        if seen.names != clips.names or [len(r) for r in seen.root_pos_m] != length.tolist():
+            raise ValueError("the observed motion must cover the same clips, frame for frame")
+        return ReferenceBank(clips.names, start, length, np.concatenate(seen.root_pos_m),
+                             np.concatenate(seen.local_quat_wxyz), qpos_all, qvel_all,
                              batched_reference_features(model, layout, qpos_all, qvel_all))
 
     @property
     def num_frames(self) -> int:
         return len(self.qpos)
+
+
+def kinematic_motion(clips: ClipSet, model_path: str, interval_s: float, skeleton,
+                     progress=None) -> ClipSet:
+    """Each clip as the learned in-betweener (``core.kinematic_model``) makes it from keys every
+    ``interval_s`` from its first frame (as the add-on and ``trainer evaluate --reference
+    kinematic`` make them); frames after the last key stay the mocap's."""
+    from blender_addon.core.clip import CanonicalClip
+    from blender_addon.core.keyframes import keys_every
+    from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
+    from blender_addon.core.reference import kinematic_reference
+
+    learned = KinematicModel(model_path or DEFAULT_KINEMATIC_FILE)
+    roots, rots = [], []
+    work = range(len(clips))
+    for i in (progress(work) if progress else work):
+        root, rot = clips.root_pos_m[i].copy(), clips.local_quat_wxyz[i].copy()
+        keys = keys_every(CanonicalClip(root, rot, float(CONTROL_FPS), skeleton, ""), interval_s)
+        ref = kinematic_reference(keys, learned, float(CONTROL_FPS))
+        n = min(len(ref.root_pos_m), len(root))
+        root[:n], rot[:n] = ref.root_pos_m[:n], ref.local_quat_wxyz[:n]
+        roots.append(root)
+        rots.append(rot)
+    return ClipSet(clips.names, tuple(roots), tuple(rots), clips.skipped)

@@ -31,7 +31,7 @@ from .data import load_clips, training_clips
 from .env import CONTROL_HZ, InbetweenEnv
 from .errors import CheckpointError
 from .model import OBS_GROUPS, rsl_rl_models
-from .reference import ReferenceBank
+from .reference import ReferenceBank, kinematic_motion
 
 
 def world() -> tuple[int, int]:
@@ -51,7 +51,11 @@ def make_env(cfg: TrainConfig, progress=None) -> InbetweenEnv:
                            cfg.env.split)
     humanoid = default_humanoid()
     model = humanoid.compile()
-    bank = ReferenceBank.build(clips, model, QposLayout.of(humanoid, model))
+    observed = None
+    if cfg.env.reference == "kinematic":
+        observed = kinematic_motion(clips, cfg.env.kinematic_model, cfg.env.key_interval_s[0],
+                                    humanoid.skeleton, progress)
+    bank = ReferenceBank.build(clips, model, QposLayout.of(humanoid, model), observed)
     return InbetweenEnv(cfg.env, bank, humanoid, seed=cfg.run.seed + 1000 * rank,
                         threads=physics_threads(cfg))
 

@@ -124,6 +124,25 @@ def test_a_softer_velocity_kernel_changes_the_training_reward_not_the_reported_o
     assert out[0.1][0] > 1.2 * out[1.0][0], out
 
 
+def test_a_kinematic_reference_is_observed_and_followed_while_the_reward_stays_the_mocap(cfg):
+    mocap = make_env(cfg)
+    learned = make_env(replace(cfg, env=replace(cfg.env, reference="kinematic",
+                                                observation="tracking")))
+    a, b = mocap.bank, learned.bank
+    assert np.array_equal(a.qpos, b.qpos)  # starts
+    assert np.array_equal(a.features.body_pos_m, b.features.body_pos_m)  # the reward's target
+    keys = np.concatenate([s + np.arange(0, n, 30) for s, n in zip(a.start, a.length)])
+    between = np.setdiff1d(np.arange(a.num_frames), keys)
+    assert np.allclose(a.root_pos_m[keys], b.root_pos_m[keys], atol=1e-6)
+    gap = np.linalg.norm(a.root_pos_m[between] - b.root_pos_m[between], axis=-1)
+    assert 1e-4 < np.median(gap) < 0.1  # a different motion between keys, close to the mocap
+    learned.k[:] = 3  # the PD base follows the learned motion (tracking: K = 1, no lead here)
+    want = learned.sim.actuators.ctrl_from_pose(b.local_quat_wxyz[learned.f0 + 4])
+    assert learned.cfg.velocity_lead_s == 0 and np.allclose(learned.base_ctrl(), want)
+    mocap.close()
+    learned.close()
+
+
 def test_reference_scores_one_against_itself(cfg):
     env = make_env(cfg)
     f = env.bank.features
