@@ -135,13 +135,17 @@ class Trainer(OnPolicyRunner):
     def resume(self, path: str | Path) -> bool:
         """Continue from a checkpoint; True if the episodes in flight were restored too."""
         state = load_checkpoint(path)
+        configured_lr = self.alg.learning_rate  # rsl_rl's load takes the optimiser's
         try:
             self.alg.load({"actor_state_dict": state["actor"], "critic_state_dict": state["critic"],
                            "optimizer_state_dict": state["optimizer"]}, None, strict=True)
         except (RuntimeError, ValueError, KeyError) as exc:
             raise CheckpointError(f"checkpoint {path} does not fit this config's models: "
                                   f"{' '.join(str(exc).split())[:200]}") from exc
-        self.alg.learning_rate = float(state.get("learning_rate", self.alg.learning_rate))
+        # adaptive: continue the rate the run adapted to; fixed: the config's rate (a resumed
+        # run may be given a new one)
+        self.alg.learning_rate = (float(state.get("learning_rate", self.alg.learning_rate))
+                                  if self.config.ppo.schedule == "adaptive" else configured_lr)
         for group in self.alg.optimizer.param_groups:
             group["lr"] = self.alg.learning_rate
         self.current_learning_iteration = int(state["iteration"])

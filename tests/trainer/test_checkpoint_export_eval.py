@@ -40,6 +40,25 @@ def test_checkpoints_load_with_weights_only(run):
     assert (run[0] / "model_3.pt").is_file() and (run[0] / "last.pt").is_file()
 
 
+def test_a_run_resumed_with_a_new_fixed_learning_rate_uses_it(run, tmp_path):
+    from dataclasses import replace
+
+    from trainer.config import load_config
+    from trainer.runner import Trainer, make_env
+
+    out, _ = run
+    cfg = load_config(out / "tiny.toml")
+    assert cfg.ppo.schedule == "fixed"
+    slower = replace(cfg, ppo=replace(cfg.ppo, learning_rate=cfg.ppo.learning_rate / 3))
+    env = make_env(slower)
+    trainer = Trainer(env, slower, tmp_path / "resumed", quiet=True)
+    trainer.resume(out / "model_2.pt")
+    env.close()
+    rates = [g["lr"] for g in trainer.alg.optimizer.param_groups]
+    assert rates and rates == pytest.approx([cfg.ppo.learning_rate / 3] * len(rates))
+    assert trainer.alg.learning_rate == pytest.approx(cfg.ppo.learning_rate / 3)
+
+
 def test_resume_gives_the_same_next_iteration_losses(run, tmp_path):
     from trainer.config import load_config
     from trainer.runner import Trainer, make_env
