@@ -167,6 +167,7 @@ class TrainConfig:
 
 
 SECTIONS = {"env": EnvConfig, "policy": PolicyConfig, "ppo": PpoConfig, "run": RunConfig}
+ENV_PATHS = ("data", "split", "kinematic_model")  # files named in [env]
 CHOICES = {("env", "observation"): ("keys", "tracking"),
            ("env", "action_mode"): ("residual", "absolute"),
            ("env", "reward"): ("product", "sum"),
@@ -225,17 +226,11 @@ def config_from_dict(raw: dict, base_dir: Path | None = None) -> TrainConfig:
                                   f"{', '.join(allowed)}")
         parts[name] = cls(**{**asdict(defaults), **values})
     cfg = TrainConfig(**parts)
-    if base_dir is not None and not Path(cfg.env.data).is_absolute():
-        cfg = TrainConfig(env=_replace(cfg.env, data=str((base_dir / cfg.env.data).resolve())),
-                          policy=cfg.policy, ppo=cfg.ppo, run=cfg.run)
-    if base_dir is not None and cfg.env.kinematic_model and not Path(
-            cfg.env.kinematic_model).is_absolute():
-        cfg = TrainConfig(env=_replace(cfg.env, kinematic_model=str(
-            (base_dir / cfg.env.kinematic_model).resolve())), policy=cfg.policy, ppo=cfg.ppo,
-            run=cfg.run)
-    if base_dir is not None and cfg.env.split and not Path(cfg.env.split).is_absolute():
-        cfg = TrainConfig(env=_replace(cfg.env, split=str((base_dir / cfg.env.split).resolve())),
-                          policy=cfg.policy, ppo=cfg.ppo, run=cfg.run)
+    if base_dir is not None:  # relative paths are relative to the config file
+        moved = {name: str((base_dir / value).resolve()) for name in ENV_PATHS
+                 if (value := getattr(cfg.env, name)) or name == "data"  # data: even if empty
+                 if not Path(value).is_absolute()}
+        cfg = _replace(cfg, env=_replace(cfg.env, **moved))
     _validate(cfg)
     return cfg
 

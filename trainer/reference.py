@@ -67,7 +67,7 @@ class ReferenceBank:
         length = np.array([len(r) for r in clips.root_pos_m])
         start = np.concatenate([[0], np.cumsum(length)[:-1]])
         qpos_all, qvel_all = np.concatenate(qpos), np.concatenate(qvel)
-        seen = observed or clips
+        seen = clips if observed is None else observed
         if seen.names != clips.names or [len(r) for r in seen.root_pos_m] != length.tolist():
             raise ValueError("the observed motion must cover the same clips, frame for frame")
         return ReferenceBank(clips.names, start, length, np.concatenate(seen.root_pos_m),

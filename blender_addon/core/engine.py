@@ -141,14 +141,13 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
             ref_root, ref_rot = motion.interpolate(t_now)
             ref_root_next, _ = motion.interpolate(t_now + 1.0 / CONTROL_HZ)
             ref_vel = (ref_root_next - ref_root) * CONTROL_HZ
-        t_next = (np.arange(steps) + 1.0) / CONTROL_HZ
-        base_ctrl_all = sim.actuators.ctrl_from_pose(motion.interpolate(t_next)[1])  # [steps, nu]
-        lead_s = float(getattr(controller, "velocity_lead_s", 0.0))
-        if lead_s:
-            dt = 1.0 / CONTROL_HZ
-            base_ctrl_all = lead_targets(
-                base_ctrl_all, sim.actuators.ctrl_from_pose(motion.interpolate(t_next - dt)[1]),
-                sim.actuators.ctrl_from_pose(motion.interpolate(t_next + dt)[1]), dt, lead_s)
+        # PD targets at every step's end, t + 1/30, led (if the controller asks) by the motion's
+        # velocity: one grid from 0 to one step past the last holds "before", "at" and "after"
+        grid_ctrl = sim.actuators.ctrl_from_pose(
+            motion.interpolate(np.arange(steps + 2) / CONTROL_HZ)[1])
+        base_ctrl_all = lead_targets(grid_ctrl[1:-1], grid_ctrl[:-2], grid_ctrl[2:],
+                                     1.0 / CONTROL_HZ,
+                                     float(getattr(controller, "velocity_lead_s", 0.0)))
         # the key window at each step's start time; the nudge keeps a step that falls on a key
         # in that key's window despite rounding (t_next - 1/30 can land 1 ulp before it)
         cur_all, nxt_all, tta_all = obs_keys.window(np.arange(steps) / CONTROL_HZ + 1e-9)

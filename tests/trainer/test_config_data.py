@@ -45,6 +45,19 @@ def test_shipped_configs_load_with_their_documented_choices():
     assert tiny.env.data == str(WALK) and not tiny.env.pushes
 
 
+def test_paths_in_a_config_are_relative_to_its_file_unless_absolute(tmp_path):
+    (tmp_path / "sub").mkdir()
+    path = tmp_path / "sub" / "c.toml"
+    path.write_text('[env]\ndata = "../d.npz"\nsplit = "s.json"\n'
+                    f'kinematic_model = "{tmp_path / "abs.onnx"}"\n')
+    env = load_config(path).env
+    assert env.data == str(tmp_path / "d.npz") and env.split == str(tmp_path / "sub" / "s.json")
+    assert env.kinematic_model == str(tmp_path / "abs.onnx")
+    path.write_text('[env]\nkinematic_model = "m.onnx"\n')
+    env = load_config(path).env
+    assert env.kinematic_model == str(tmp_path / "sub" / "m.onnx") and env.split == ""
+
+
 def test_config_survives_a_round_trip_through_toml(tmp_path):
     cfg = load_config(tiny_config(tmp_path / "a.toml", env={"key_interval_s": [0.5, 2.0]}))
     (tmp_path / "b.toml").write_text(config_to_toml(cfg))

@@ -143,6 +143,22 @@ def test_a_kinematic_reference_is_observed_and_followed_while_the_reward_stays_t
     learned.close()
 
 
+def test_an_observed_motion_that_does_not_match_the_clips_is_refused():
+    from trainer_helpers import WALK
+
+    from blender_addon.core.defaults import default_humanoid
+    from blender_addon.core.kinematics import QposLayout
+    from trainer.data import ClipSet, load_clips
+    from trainer.reference import ReferenceBank
+
+    clips = load_clips(WALK.parent)
+    short = ClipSet(clips.names, tuple(r[:-1] for r in clips.root_pos_m),
+                    tuple(q[:-1] for q in clips.local_quat_wxyz))
+    model = default_humanoid().compile()
+    with pytest.raises(ValueError, match="same clips, frame for frame"):
+        ReferenceBank.build(clips, model, QposLayout.of(default_humanoid(), model), short)
+
+
 def test_reference_scores_one_against_itself(cfg):
     env = make_env(cfg)
     f = env.bank.features
