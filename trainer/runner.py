@@ -45,11 +45,12 @@ def physics_threads(cfg: TrainConfig) -> int:
     return max(1, (os.cpu_count() or 1) // world()[1])
 
 
-def make_env(cfg: TrainConfig, progress=None) -> InbetweenEnv:
+def make_env(cfg: TrainConfig, progress=None, humanoid=None) -> InbetweenEnv:
+    """The training environment of ``cfg`` (``humanoid``: a variant body, for measurements)."""
     rank, _ = world()
     clips = training_clips(load_clips(cfg.env.data, cfg.env.rig, progress), cfg.env.clips,
                            cfg.env.split)
-    humanoid = default_humanoid()
+    humanoid = humanoid or default_humanoid()
     model = humanoid.compile()
     observed = None
     if cfg.env.reference == "kinematic":

@@ -75,6 +75,11 @@ class HumanoidConfig:
     """Physics rate; 240 (8 substeps per 30 Hz control step) is the cheapest stable rate."""
     armature: float = 0.02
     """Joint armature (kg·m²): needed for stable PD at 240 Hz."""
+    ankle_armature: float = 0.2
+    """The ankles' armature (kg·m²). At 0.02 the stiff ankles (kp 800, what lets the PD stand
+    alone) chattered against the floor: 9-10 rad/s of joint-velocity error five control steps
+    after a mocap start, 80 % of the reward's velocity error. 0.2 removes it and the rest pose
+    still stands (``python scripts/ankle_check.py``)."""
     kd_ratio: float = 0.1
     """Actuator damping kd = kd_ratio·kp (implicit in ``implicitfast``)."""
     friction: float = 1.0
@@ -190,8 +195,9 @@ def build_humanoid(skeleton: Skeleton, config: HumanoidConfig = HumanoidConfig()
         if kind == "free":
             lines.append(f'{ind}  <freejoint name="{name}"/>')
         elif kind == "ball":
+            arm = f' armature="{config.ankle_armature}"' if name.startswith("Foot") else ""
             lines.append(f'{ind}  <joint name="{name}" type="ball" '
-                         f'range="0 {np.radians(BALL_RANGE_DEG[name]):.4g}"/>')
+                         f'range="0 {np.radians(BALL_RANGE_DEG[name]):.4g}"{arm}/>')
         elif kind == "hinge":
             lo, hi = np.radians(HINGE_RANGE_DEG[name])
             lines.append(f'{ind}  <joint name="{name}" type="hinge" axis="{_f(HINGE_AXES[name])}" '

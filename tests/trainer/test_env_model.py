@@ -15,6 +15,7 @@ from blender_addon.core.keyframes import Keyframes
 from blender_addon.core.observation import OBS_DIM, build_observation
 from blender_addon.core.reward import additive_reward, imitation_reward
 from blender_addon.core.rotations import quat_normalize
+from blender_addon.core.skeleton import JOINT_NAMES
 from trainer.config import load_config
 from trainer.runner import make_env
 
@@ -107,6 +108,35 @@ def test_velocity_lead_makes_the_zero_residual_pd_track_the_reference_better(cfg
         means[lead] = float(np.mean(rewards))
         env.close()
     assert means[0.1] > 1.3 * means[0.0], means
+
+
+def _ankle_velocity_error(cfg, humanoid) -> float:
+    """RMS error (rad/s) of the ankles' angular velocity against the mocap over 5 control steps
+    of zero-residual PD tracking from mocap starts (walking clips)."""
+    env = make_env(replace(cfg, env=replace(
+        cfg.env, observation="tracking", velocity_lead_s=0.1, pushes=False, low_reward=-1.0,
+        num_envs=16)), humanoid=humanoid)
+    ankles = [JOINT_NAMES.index("Foot_L"), JOINT_NAMES.index("Foot_R")]
+    sq = []
+    for _ in range(5):
+        env.step(torch.zeros(env.num_envs, env.num_actions))
+        ref = env.bank.features.take(env.f0 + env.k)
+        sq.append(np.sum((env.feats.local_ang_vel - ref.local_ang_vel)[:, ankles] ** 2, -1))
+    env.close()
+    return float(np.sqrt(np.mean(sq)))
+
+
+def test_the_ankles_do_not_chatter_on_the_floor(tmp_path):
+    """The stiff ankles' armature: with the old 0.02 kg·m² the feet rang against the floor
+    (several rad/s of ankle velocity error within 5 steps of a mocap start)."""
+    from blender_addon.core.humanoid import HumanoidConfig, build_humanoid
+
+    cfg_walks = load_config(tiny_config(tmp_path / "tiny.toml"))
+    default = _humanoid()
+    assert default.config.ankle_armature >= 0.1
+    old = build_humanoid(default.skeleton, HumanoidConfig(ankle_armature=0.02))
+    now_err, old_err = (_ankle_velocity_error(cfg_walks, h) for h in (default, old))
+    assert now_err < 3.0 < old_err, (now_err, old_err)
 
 
 def test_a_softer_velocity_kernel_changes_the_training_reward_not_the_reported_one(cfg):
