@@ -9,6 +9,7 @@ from fixture_paths import BANDAI_10S, DATA
 from blender_addon.core.clip import load_bvh_clip
 from blender_addon.core.engine import inbetween
 from blender_addon.core.keyframes import Keyframes, keys_every
+from blender_addon.core.rotations import axis_angle_from_quat, quat_conj, quat_mul
 from blender_addon.core.sim import Push
 
 LONG_WALKS = [BANDAI_10S, DATA / "bandai" / "dataset-2_walk_elderly_001.bvh",
@@ -47,6 +48,32 @@ def _heights_over_mocap(sim, mocap):
     _, ref = forward_kinematics(sim.skeleton, clip.root_pos_m[:n], clip.local_quat_wxyz[:n])
     head, hips = JOINT_NAMES.index("Head"), JOINT_NAMES.index("Hips")
     return pos[:, head, 2] / ref[:, head, 2], pos[:, hips, 2] / ref[:, hips, 2]
+
+
+def _root_speed(clip) -> np.ndarray:
+    """The root's angular speed between consecutive frames (rad/s)."""
+    q = clip.local_quat_wxyz[:, 0]
+    return np.linalg.norm(axis_angle_from_quat(quat_mul(quat_conj(q[:-1]), q[1:])), -1) * clip.fps
+
+
+def test_the_assist_does_not_make_the_pelvis_ring(keys_10s):
+    """Held over a whole control step, the assist's damping rang on the light pelvis (its
+    angular speed at 5.4 rad/s in 5 % of frames, the mocap's 0.5); per physics substep it damps."""
+    mocap = load_bvh_clip(BANDAI_10S).clip
+    assisted = inbetween(keys_10s, assist=1.0)
+    assert np.percentile(_root_speed(assisted.sim_clip), 95) < 2 * np.percentile(
+        _root_speed(mocap), 95)
+
+
+def test_the_assists_scalar_rotation_error_is_the_quaternion_log():
+    from blender_addon.core.assist import _rotation_error
+    from blender_addon.core.rotations import quat_normalize
+
+    rng = np.random.default_rng(3)
+    for ref, q in quat_normalize(rng.normal(size=(200, 2, 4))):
+        want = axis_angle_from_quat(quat_mul(ref, quat_conj(q)))
+        assert np.allclose(_rotation_error(ref, q), want, atol=1e-9)
+    assert np.allclose(_rotation_error(ref, ref), 0.0)
 
 
 def test_zero_assist_is_identical_to_no_assist(keys_10s):

@@ -79,6 +79,11 @@ class EnvConfig:
     """Push strength (uniform range)."""
     push_duration_s: float = 0.2
     """How long each push is held."""
+    assist_fraction: float = 0.0
+    """Share of episodes trained with the pelvis assist on (``core.assist``, as the engine's
+    assist dial applies it), so a shipped policy also works with the dial turned up."""
+    assist_range: tuple[float, float] = (0.0, 1.0)
+    """An assisted episode's assist level (uniform range within [0, 1])."""
     failure_weight: float = 0.7
     """Share of episode starts drawn towards 1 s segments where episodes failed recently
     (0: uniform over clips and times)."""
@@ -253,6 +258,11 @@ def _validate(cfg: TrainConfig) -> None:
     if not e.velocity_kernel > 0 or e.velocity_lead_s < 0:
         raise ConfigError(f"config: env.velocity_kernel must be > 0 (got {e.velocity_kernel}) and "
                           f"env.velocity_lead_s >= 0 (got {e.velocity_lead_s})")
+    lo, hi = e.assist_range if len(e.assist_range) == 2 else (-1.0, -1.0)
+    if not (0.0 <= e.assist_fraction <= 1.0 and 0.0 <= lo <= hi <= 1.0):
+        raise ConfigError(f"config: env.assist_fraction must be in [0, 1] (got "
+                          f"{e.assist_fraction}) and env.assist_range [low, high] within [0, 1] "
+                          f"(got {list(e.assist_range)})")
     if e.action_scale <= 0 or cfg.policy.init_std <= 0:
         raise ConfigError("config: env.action_scale and policy.init_std must be > 0")
 

@@ -79,8 +79,9 @@ class InbetweenEnv(VecEnv):
         for name in INT_FIELDS:
             setattr(self, name, np.zeros(n, dtype=np.int64))
         self.reward_hist = np.zeros((n, self.window))
+        self.assist = np.zeros(n)  # each episode's assist level (0: fully physical)
         self.stats = {"episodes": 0, "falls": 0, "low_reward": 0, "time_outs": 0, "blow_ups": 0,
-                      "imitation_sum": 0.0, "env_steps": 0}
+                      "imitation_sum": 0.0, "env_steps": 0, "assisted": 0, "assisted_falls": 0}
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._reset_envs(np.arange(n))
         self.feats = features_from_datas(self.sim.model, self.sim.datas, self.sim.layout,
@@ -106,6 +107,9 @@ class InbetweenEnv(VecEnv):
         self.end[ids] = np.minimum(keys * K, self.max_episode_length)
         self.k[ids] = 0
         self.push_seed[ids] = self.rng.integers(0, 2**31, len(ids))
+        if self.cfg.assist_fraction > 0:  # no draws otherwise: older runs resume unchanged
+            on = self.rng.random(len(ids)) < self.cfg.assist_fraction
+            self.assist[ids] = np.where(on, self.rng.uniform(*self.cfg.assist_range, len(ids)), 0)
         for i in ids:
             g = self.f0[i]
             self.sim.reset(i, self.bank.qpos[g], self.bank.qvel[g])
@@ -152,15 +156,40 @@ class InbetweenEnv(VecEnv):
         return lead_targets(now, self._slerp_ctrl(self.k), self._slerp_ctrl(self.k + 2),
                             1.0 / CONTROL_HZ, lead)
 
+    def _key_span(self, t: np.ndarray, ids=slice(None)
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The keys around episode step ``t`` of episodes ``ids`` (global frames a, b) and the
+        weight of b."""
+        K = self.K[ids]
+        clip = self.clip[ids]
+        last = self.bank.start[clip] + self.bank.length[clip] - 1
+        a = np.minimum(self.f0[ids] + t // K * K, last)  # the lead looks one step past the end
+        return a, np.minimum(a + K, last), (t % K) / K
+
     def _slerp_ctrl(self, t: np.ndarray) -> np.ndarray:
         """The keys' slerp at episode step ``t`` [N] as PD targets [N, nu]."""
-        m = t // self.K
-        last = self.bank.start[self.clip] + self.bank.length[self.clip] - 1
-        a = np.minimum(self.f0 + m * self.K, last)  # the lead looks one step past the end
-        b = np.minimum(a + self.K, last)
-        w = (t % self.K) / self.K
+        a, b, w = self._key_span(t)
         rot = quat_slerp(self.bank.local_quat_wxyz[a], self.bank.local_quat_wxyz[b], w[:, None])
         return self.sim.actuators.ctrl_from_pose(rot)
+
+    def _key_root(self, t: np.ndarray, ids) -> tuple[np.ndarray, np.ndarray]:
+        """The keys' root at episode step ``t`` of episodes ``ids``: position (linear) [k, 3]
+        and world rotation (slerp) [k, 4], as the engine's assist follows
+        ``Keyframes.interpolate``."""
+        a, b, w = self._key_span(t, ids)
+        bank = self.bank
+        pos = bank.root_pos_m[a] * (1 - w)[:, None] + bank.root_pos_m[b] * w[:, None]
+        return pos, quat_slerp(bank.local_quat_wxyz[a, 0], bank.local_quat_wxyz[b, 0], w)
+
+    def _apply_assist(self) -> None:
+        """Each assisted episode's assist target for the coming step (as the engine sets it)."""
+        on = np.nonzero(self.assist > 0)[0]
+        self.sim.assist_level[:] = 0.0
+        if not len(on):
+            return
+        pos, quat = self._key_root(self.k[on], on)
+        vel = (self._key_root(self.k[on] + 1, on)[0] - pos) * CONTROL_HZ
+        self.sim.set_assist(on, self.assist[on], pos, quat, vel)
 
     def ctrl_from_actions(self, actions: np.ndarray) -> np.ndarray:
         a = np.clip(np.nan_to_num(actions, nan=0.0), -self.cfg.action_clip, self.cfg.action_clip)
@@ -182,6 +211,7 @@ class InbetweenEnv(VecEnv):
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         ctrl = self.ctrl_from_actions(actions.detach().cpu().numpy().astype(np.float64))
         blown = np.zeros(self.num_envs, dtype=bool)
+        self._apply_assist()
         try:
             self.sim.step(ctrl)
         except SimulationBlowUp:
@@ -224,6 +254,9 @@ class InbetweenEnv(VecEnv):
         s["low_reward"] += int(low[ids].sum())
         s["blow_ups"] += int(blown[ids].sum())
         s["time_outs"] += int(time_out[ids].sum())
+        assisted = self.assist[ids] > 0
+        s["assisted"] += int(assisted.sum())
+        s["assisted_falls"] += int((fell[ids] & assisted).sum())
 
     def take_stats(self) -> dict:
         out = self.stats
@@ -241,6 +274,7 @@ class InbetweenEnv(VecEnv):
         out = {name: torch.from_numpy(getattr(self, name).copy()) for name in INT_FIELDS}
         out.update(sim_state=torch.from_numpy(states), time_s=torch.from_numpy(self.sim.time_s),
                    reward_hist=torch.from_numpy(self.reward_hist.copy()),
+                   assist=torch.from_numpy(self.assist.copy()),
                    obs_policy=self.obs["policy"].clone(), obs_critic=self.obs["critic"].clone(),
                    rng=self.rng.bit_generator.state, sampler=self.sampler.state_dict(),
                    num_frames=int(self.bank.num_frames))
@@ -262,6 +296,8 @@ class InbetweenEnv(VecEnv):
         for name in INT_FIELDS:
             setattr(self, name, state[name].numpy().copy())
         self.reward_hist = state["reward_hist"].numpy().copy()
+        if "assist" in state:  # checkpoints from before the assist: none was on
+            self.assist = state["assist"].numpy().copy()
         self.sim.time_s[:] = state["time_s"].numpy()
         states = state["sim_state"].numpy()
         for i, d in enumerate(self.sim.datas):

@@ -242,6 +242,9 @@ class Trainer(OnPolicyRunner):
                 "mean_episode_s": float(np.mean(lengths)) / CONTROL_HZ if lengths else 0.0,
                 "mean_return": float(np.mean(returns)) if returns else 0.0,
                 "fall_rate": stats["falls"] / ended, "episodes": stats["episodes"],
+                "unassisted_fall_rate": (stats["falls"] - stats["assisted_falls"])
+                / max(stats["episodes"] - stats["assisted"], 1),
+                "assisted_share": stats["assisted"] / ended,
                 "low_reward_rate": stats["low_reward"] / ended,
                 "time_out_rate": stats["time_outs"] / ended,
                 "action_std": float(self.alg.get_policy().output_std.detach().mean()),
@@ -253,7 +256,7 @@ class Trainer(OnPolicyRunner):
         if w is None:
             return
         for key in ("mean_step_reward", "mean_imitation_reward", "mean_episode_s", "fall_rate",
-                    "low_reward_rate", "time_out_rate"):
+                    "unassisted_fall_rate", "low_reward_rate", "time_out_rate"):
             w.add_scalar(f"Inbetween/{key}", row[key], row["iteration"])
 
 
@@ -261,7 +264,10 @@ def format_row(r: dict) -> str:
     return (f"it {r['iteration']:>6}  {r['steps_per_s']:>6.0f} steps/s  reward/step "
             f"{r['mean_step_reward']:.3f} (imitation {r['mean_imitation_reward']:.3f})  "
             f"episode {r['mean_episode_s']:.2f} s  "
-            f"falls {100 * r['fall_rate']:.0f} %  std {r['action_std']:.3f}  "
+            f"falls {100 * r['fall_rate']:.0f} %"
+            + (f" (unassisted {100 * r['unassisted_fall_rate']:.0f} %)"
+               if r.get("assisted_share") else "")
+            + f"  std {r['action_std']:.3f}  "
             f"value loss {r['loss_value']:.4f}")
 
 

@@ -14,11 +14,10 @@ No bpy or torch here.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from .rotations import axis_angle_from_quat, quat_conj, quat_mul
 
 GRAVITY = 9.81
 # The fastest root travel in the Bandai-Namco set over any 1 s window is 4.0 m for hips 0.94 m
@@ -52,11 +51,28 @@ def assist_wrench(assist: float, mass_kg: float, pos_m: np.ndarray, quat_wxyz: n
     kp = np.array([gains.kp_pos, gains.kp_pos, gains.kp_height])
     kd = np.array([gains.kd_pos, gains.kd_pos, gains.kd_height])
     force = mass_kg * (kp * (ref_pos_m - pos_m) + kd * (ref_lin_vel - lin_vel))
-    rot_err = axis_angle_from_quat(quat_mul(ref_quat_wxyz, quat_conj(quat_wxyz)))
+    rot_err = _rotation_error(ref_quat_wxyz, quat_wxyz)
     torque = mass_kg * (gains.kp_rot * rot_err - gains.kd_rot * ang_vel)
     force = _cap(force * assist, gains.max_force_bw * bw)
     torque = _cap(torque * assist, gains.max_torque_bw_m * bw)
     return np.concatenate([force, torque])
+
+
+def _rotation_error(ref_wxyz: np.ndarray, q_wxyz: np.ndarray) -> np.ndarray:
+    """The rotation vector of ref · q⁻¹ (world frame, shorter way round), on plain floats: the
+    sim calls the assist at every physics substep, where ``rotations``' batched quaternion
+    product and log cost 60 µs a call, 0.15 s per 10 s bake."""
+    w1, x1, y1, z1 = (float(v) for v in ref_wxyz)
+    w2, x2, y2, z2 = (float(v) for v in q_wxyz)
+    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2  # ref times the conjugate of q
+    x = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
+    y = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
+    z = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    scale = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0
+    return np.array([x * scale, y * scale, z * scale])
 
 
 def _cap(v: np.ndarray, limit: float) -> np.ndarray:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .assist import assist_wrench, feasibility
+from .assist import feasibility
 from .clip import CanonicalClip
 from .controllers import Controller, KeyTracker
 from .defaults import CONTROL_HZ
@@ -134,7 +134,7 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
         rest_hips = humanoid.skeleton.offsets_m[0, 2]
         falls: list[float] = []
         max_pen = 0.0
-        mass = float(sim.model.body_subtreemass[sim.body_id["Hips"]])
+        mass = sim.mass_kg
         assist_bw = np.zeros(steps)
         if assist > 0.0:
             t_now = np.arange(steps) / CONTROL_HZ
@@ -162,17 +162,10 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
                                         obs_keys.local_quat_wxyz[cur], obs_keys.root_pos_m[nxt],
                                         obs_keys.local_quat_wxyz[nxt], tta_all[s:s + 1])
             if assist > 0.0:
-                d = sim.datas[0]
-                hips = sim.body_id["Hips"]
-                vel = np.zeros(6)
-                import mujoco
-
-                mujoco.mj_objectVelocity(sim.model, d, mujoco.mjtObj.mjOBJ_XBODY, hips, vel, 0)
-                sim.pelvis_wrench[0] = assist_wrench(
-                    assist, mass, d.xpos[hips], d.xquat[hips], vel[3:], vel[:3], ref_root[s],
-                    ref_rot[s, 0], ref_vel[s])
-                assist_bw[s] = np.linalg.norm(sim.pelvis_wrench[0, :3]) / (mass * 9.81)
+                sim.set_assist(np.array([0]), np.array([assist]), ref_root[s:s + 1],
+                               ref_rot[s:s + 1, 0], ref_vel[s:s + 1])
             sim.step(controller.act(obs, base_ctrl))
+            assist_bw[s] = sim.assist_force_n[0] / (mass * 9.81)
             d = sim.datas[0]
             if d.ncon:
                 max_pen = max(max_pen, float(-np.min(d.contact.dist[:d.ncon])))

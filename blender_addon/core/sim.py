@@ -2,8 +2,11 @@
 
 Characters are stepped on a thread pool (MuJoCo releases the GIL inside ``mj_step``), one
 chunk of characters per thread, ``substeps`` physics steps per control step. Pushes are forces
-held in ``xfrc_applied`` on a named body. A blow-up (non-finite state, absurd speeds, MuJoCo's
-bad-acceleration warning) raises :class:`SimulationBlowUp` instead of producing garbage.
+held in ``xfrc_applied`` on a named body. The assist (``core.assist``) is recomputed at every
+physics substep: held over a 33 ms control step, its damping on the light pelvis rang
+(pelvis yaw rate flipping between ±10 rad/s from one control step to the next). A blow-up
+(non-finite state, absurd speeds, MuJoCo's bad-acceleration warning) raises
+:class:`SimulationBlowUp` instead of producing garbage.
 No bpy or torch here.
 """
 
@@ -15,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .assist import assist_wrench
 from .humanoid import FOOT_GEOMS, HINGE_AXES, HumanoidModel
 from .kinematics import QposLayout, hinge_angle
 from .rotations import axis_angle_from_quat, quat_normalize
@@ -139,9 +143,15 @@ class BatchSim:
                         for name in JOINT_NAMES}
         self.pushes: list[list[Push]] = [[] for _ in range(n)]
         self._bad = np.zeros(n, dtype=bool)
-        self.pelvis_wrench = np.zeros((n, 6))  # world force, torque on Hips (the assist)
+        # the assist: level per character (0: off) and its target for the coming step (world
+        # frame: root position, rotation wxyz, linear velocity); the mean force it applied
+        self.assist_level = np.zeros(n)
+        self.assist_target = np.zeros((n, 10))
+        self.assist_force_n = np.zeros(n)
+        self._external = np.zeros(n, dtype=bool)  # xfrc_applied holds something to clear
         self._bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
         self.body_ids = np.array([self.body_id[name] for name in JOINT_NAMES])
+        self.mass_kg = float(self.model.body_subtreemass[self.body_id["Hips"]])
 
     def close(self) -> None:
         if self._pool is not None:
@@ -152,6 +162,14 @@ class BatchSim:
         self.close()
 
     # -- state -----------------------------------------------------------------------------
+    def hips_state(self, i: int) -> tuple[np.ndarray, ...]:
+        """Character i's pelvis: world position, quaternion (wxyz), linear and angular
+        velocity (world frame), what the assist's PD reads."""
+        d, hips = self.datas[i], self.body_id["Hips"]
+        vel = np.zeros(6)  # [angular, linear]
+        self._mj.mj_objectVelocity(self.model, d, self._mj.mjtObj.mjOBJ_XBODY, hips, vel, 0)
+        return d.xpos[hips], d.xquat[hips], vel[3:], vel[:3]
+
     def reset(self, i: int, qpos: np.ndarray, qvel: np.ndarray | None = None,
               time_s: float = 0.0) -> None:
         d = self.datas[i]
@@ -177,23 +195,49 @@ class BatchSim:
         return np.stack([d.xquat[ids] for d in self.datas])
 
     # -- stepping --------------------------------------------------------------------------
-    def _apply_external(self, i: int, t_s: float) -> None:
+    def set_assist(self, ids: np.ndarray, level: np.ndarray, ref_pos_m: np.ndarray,
+                   ref_quat_wxyz: np.ndarray, ref_lin_vel: np.ndarray) -> None:
+        """The assist of characters ``ids`` for the next step: level [k] in [0, 1] and the
+        pelvis target, world frame: position [k, 3], rotation [k, 4], velocity [k, 3]."""
+        self.assist_level[ids] = level
+        self.assist_target[ids] = np.concatenate([ref_pos_m, ref_quat_wxyz, ref_lin_vel], -1)
+
+    def _apply_pushes(self, i: int, t_s: float) -> None:
         d = self.datas[i]
         d.xfrc_applied[:] = 0.0
-        d.xfrc_applied[self.body_id["Hips"]] = self.pelvis_wrench[i]
         for p in self.pushes[i]:
             if p.active(t_s + 1e-9):
                 d.xfrc_applied[self.body_id[p.body], :3] += p.force_n()
+
+    def _step_assisted(self, i: int) -> None:
+        """One control step of character i with the assist's wrench updated every substep."""
+        mj, d, hips = self._mj, self.datas[i], self.body_id["Hips"]
+        pushed = d.xfrc_applied[hips].copy()  # a push on the pelvis adds to the assist
+        target = self.assist_target[i]
+        force = 0.0
+        for _ in range(self.substeps):
+            w = assist_wrench(self.assist_level[i], self.mass_kg, *self.hips_state(i),
+                              target[:3], target[3:7], target[7:])
+            d.xfrc_applied[hips] = pushed + w
+            mj.mj_step(self.model, d, 1)
+            force += float(np.linalg.norm(w[:3]))
+        self.assist_force_n[i] = force / self.substeps
 
     def _step_chunk(self, idx: np.ndarray, ctrl: np.ndarray) -> None:
         mj, m, nstep = self._mj, self.model, self.substeps
         for i in idx:
             d = self.datas[i]
             d.ctrl[:] = ctrl[i]
-            if self.pushes[i] or self._wrenched[i]:
-                # pushes and the assist act at control-step resolution (33 ms at 30 Hz)
-                self._apply_external(i, self.time_s[i])
-            mj.mj_step(m, d, nstep)
+            assisted = self.assist_level[i] > 0.0
+            if self.pushes[i] or assisted or self._external[i]:
+                # pushes act at control-step resolution (33 ms at 30 Hz)
+                self._apply_pushes(i, self.time_s[i])
+                self._external[i] = bool(self.pushes[i]) or assisted
+            if assisted:
+                self._step_assisted(i)
+            else:
+                self.assist_force_n[i] = 0.0
+                mj.mj_step(m, d, nstep)
             self._bad[i] = self._diverged(d)
 
     def _diverged(self, d) -> bool:
@@ -203,7 +247,6 @@ class BatchSim:
     def step(self, ctrl: np.ndarray) -> None:
         """One control step for every character; ``ctrl`` Shape [n, nu] (PD targets)."""
         ctrl = np.asarray(ctrl, dtype=np.float64)
-        self._wrenched = np.any(self.pelvis_wrench != 0.0, axis=1)
         if ctrl.shape != (self.n, self.actuators.nu):
             raise ValueError(f"ctrl has shape {ctrl.shape}, expected {(self.n, self.actuators.nu)}")
         if not np.all(np.isfinite(ctrl)):

@@ -110,6 +110,41 @@ def test_velocity_lead_makes_the_zero_residual_pd_track_the_reference_better(cfg
     assert means[0.1] > 1.3 * means[0.0], means
 
 
+def test_env_assist_pulls_towards_the_engines_assist_target(cfg):
+    """An assisted episode's assist target is the engine's: the keys' root interpolated at the
+    step's start, with the velocity to the next step."""
+    env = make_env(replace(cfg, env=replace(cfg.env, assist_fraction=1.0,
+                                            assist_range=(0.3, 1.0))))
+    assert np.all((env.assist >= 0.3) & (env.assist <= 1.0))
+    for _ in range(3):
+        env.step(torch.zeros(env.num_envs, env.num_actions))
+    s = 4
+    env.k[:] = s  # mid-interval for some episodes, at a key for others
+    env._apply_assist()
+    for i in range(env.num_envs):
+        root, rot = _engine_keys(env, i).interpolate(np.array([s, s + 1]) / 30.0)
+        want = np.concatenate([root[0], rot[0, 0], (root[1] - root[0]) * 30.0])
+        assert env.sim.assist_level[i] == env.assist[i]
+        assert np.allclose(env.sim.assist_target[i], want, atol=1e-9)
+    env.close()
+
+
+def test_assisted_episodes_fall_less_and_are_counted(cfg):
+    falls = {}
+    for fraction in (0.0, 1.0):
+        env = make_env(replace(cfg, env=replace(
+            cfg.env, assist_fraction=fraction, assist_range=(1.0, 1.0), pushes=False,
+            low_reward=-1.0, num_envs=16)))
+        for _ in range(90):
+            env.step(torch.zeros(env.num_envs, env.num_actions))
+        stats = env.take_stats()
+        falls[fraction] = stats["falls"]
+        assert stats["assisted_falls"] == (stats["falls"] if fraction else 0)
+        assert stats["assisted"] == (stats["episodes"] if fraction else 0)
+        env.close()
+    assert falls[1.0] < 0.5 * falls[0.0], falls
+
+
 def _ankle_velocity_error(cfg, humanoid) -> float:
     """RMS error (rad/s) of the ankles' angular velocity against the mocap over 5 control steps
     of zero-residual PD tracking from mocap starts (walking clips)."""
