@@ -55,8 +55,9 @@ def parser(scene_open: bool) -> argparse.ArgumentParser:
                    "physics (no policy, pushes or assist)")
     p.add_argument("--reference", choices=REFERENCES, default=None,
                    help="physics mode: the dense motion the key tracker (or a tracking policy) "
-                        "follows between the keys: their slerp (default) or the learned "
-                        "kinematic model's motion (--kinematic-model or the bundled one)")
+                        "follows between the keys: their slerp or the learned kinematic "
+                        "model's motion (--kinematic-model or the bundled one); default: what "
+                        "the policy was trained on (the slerp for the key tracker)")
     p.add_argument("--kinematic-model", type=Path, default=None, metavar="FILE",
                    help="ONNX kinematic model for --mode kinematic or --reference kinematic; "
                         "default: the bundled assets/kinematic.onnx")
@@ -126,7 +127,7 @@ def options_from_args(args: argparse.Namespace, settings=None):
                        assist=args.assist, mode=args.mode,
                        kinematic_model=str(args.kinematic_model.resolve())
                        if args.kinematic_model is not None else POLICY_AUTO,
-                       reference=args.reference or "slerp")
+                       reference=args.reference)
 
 
 def run(args: argparse.Namespace, scene_open: bool) -> int:

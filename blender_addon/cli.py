@@ -30,10 +30,11 @@ def _parser() -> argparse.ArgumentParser:
     ib.add_argument("--kinematic-model", type=Path, default=None, metavar="FILE",
                     help="ONNX kinematic model for --mode kinematic; default: the bundled "
                          "blender_addon/assets/kinematic.onnx")
-    ib.add_argument("--reference", choices=("slerp", "kinematic"), default="slerp",
+    ib.add_argument("--reference", choices=("slerp", "kinematic"), default=None,
                     help="physics mode: the dense motion the key tracker (or a tracking policy) "
-                         "follows between the keys: their slerp (default) or the learned "
-                         "kinematic in-betweener's motion (--kinematic-model or the bundled one)")
+                         "follows between the keys: their slerp or the learned kinematic "
+                         "in-betweener's motion (--kinematic-model or the bundled one); default: "
+                         "what the policy was trained on (the slerp for the key tracker)")
     ib.add_argument("--policy", default=None,
                     help="ONNX policy; default: the bundled policy if there is one, else the "
                          "non-learned key tracker; 'none' forces the key tracker")
@@ -64,7 +65,7 @@ def run_kinematic_cli(args: argparse.Namespace) -> int:
                                             ("--random-pushes", args.random_pushes is not None),
                                             ("--assist", args.assist != 0.0),
                                             ("--policy", args.policy is not None),
-                                            ("--reference", args.reference != "slerp")) if used]
+                                            ("--reference", args.reference is not None)) if used]
     if physics_only:
         raise ValueError(f"{', '.join(physics_only)} only apply to --mode physics; the "
                          "kinematic mode simulates nothing")
@@ -101,6 +102,7 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
     from .core.defaults import DEFAULT_POLICY_FILE, default_humanoid, expected_spec
     from .core.engine import inbetween
     from .core.keyframes import keys_every
+    from .core.reference import preferred_reference
 
     pushes = [parse_push(s) for s in args.push]
     loaded = load_bvh_clip(args.input, rig=args.rig)
@@ -112,8 +114,9 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
     if policy_path not in (None, "none"):
         humanoid = default_humanoid()
         controller = OnnxPolicy(policy_path, expected_spec(humanoid))
+    kind = args.reference or preferred_reference(controller)
     reference = None
-    if args.reference == "kinematic":
+    if kind == "kinematic":
         from .core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
         from .core.reference import kinematic_reference
 
@@ -132,12 +135,12 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
             print(f"warning: {item['suggestion']}", file=sys.stderr)
     falls = ", ".join(f"{t:.2f} s" for t in rep.fall_times_s) or "none"
     print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.count} keys; "
-          f"{rep.controller} ({args.reference} reference); falls: {falls}; mean key error "
+          f"{rep.controller} ({kind} reference); falls: {falls}; mean key error "
           f"{rep.to_dict()['mean_key_mpjpe_m'] * 100:.1f} cm; {rep.wall_time_s:.2f} s")
     if args.report:
         args.report.write_text(json.dumps({"input": str(args.input), "output": str(args.out),
                                            "interval_s": args.interval,
-                                           "reference": args.reference, **rep.to_dict()},
+                                           "reference": kind, **rep.to_dict()},
                                           indent=1))
     return 0
 

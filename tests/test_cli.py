@@ -129,6 +129,28 @@ def test_kinematic_reference_is_followed_and_recorded(tmp_path, capsys):
     assert not (out["slerp"] == out["kinematic"]).all()
 
 
+def test_a_policy_trained_on_the_learned_reference_gets_it_by_default(tmp_path, capsys):
+    from policy_fixtures import linear_policy
+
+    from blender_addon.core.defaults import default_humanoid, expected_spec
+
+    policy = tmp_path / "tracking_kin.onnx"
+    linear_policy(policy, expected_spec(default_humanoid(), observation="tracking",
+                                        reference="kinematic", key_interval_s=(1 / 30, 1 / 30)))
+    out = {}
+    for name, extra in (("default", []), ("kinematic", ["--reference", "kinematic"]),
+                        ("slerp", ["--reference", "slerp"])):
+        report = tmp_path / f"{name}.json"
+        assert main(["inbetween", str(BANDAI_WALK), "--out", str(tmp_path / f"{name}.bvh"),
+                     "--policy", str(policy), "--report", str(report), *extra]) == 0
+        out[name] = (json.loads(report.read_text())["reference"],
+                     read_bvh(tmp_path / f"{name}.bvh").channel_values)
+    assert out["default"][0] == "kinematic" and out["slerp"][0] == "slerp"
+    assert (out["default"][1] == out["kinematic"][1]).all()
+    assert not (out["default"][1] == out["slerp"][1]).all()
+    assert "(kinematic reference)" in capsys.readouterr().out
+
+
 def test_reference_is_refused_in_kinematic_mode(tmp_path, capsys):
     code = main(["inbetween", str(BANDAI_WALK), "--out", str(tmp_path / "o.bvh"), "--mode",
                  "kinematic", "--reference", "kinematic"])

@@ -124,6 +124,20 @@ def test_a_spec_written_before_the_velocity_lead_existed_reads_as_no_lead(defaul
     assert PolicySpec.from_json(json.dumps(raw)).velocity_lead_s == 0.0
 
 
+def test_a_spec_names_its_training_reference_and_older_ones_read_as_slerp(tmp_path,
+                                                                         default_humanoid):
+    raw = json.loads(expected_spec(default_humanoid).to_json())
+    del raw["reference"]
+    assert PolicySpec.from_json(json.dumps(raw)).reference == "slerp"
+    path = tmp_path / "kin.onnx"
+    linear_policy(path, expected_spec(default_humanoid, observation="tracking",
+                                      reference="kinematic"))
+    assert OnnxPolicy(path, expected_spec(default_humanoid)).reference == "kinematic"
+    linear_policy(path, expected_spec(default_humanoid, reference="spline"))
+    with pytest.raises(PolicyError, match="unknown reference 'spline'"):
+        OnnxPolicy(path, expected_spec(default_humanoid))
+
+
 def test_a_policys_velocity_lead_moves_its_pd_targets_in_the_engine(tmp_path, keys_3s,
                                                                    default_humanoid):
     """A zero-residual policy whose spec asks for a 0.1 s lead no longer reproduces the key

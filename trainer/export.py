@@ -58,6 +58,8 @@ def spec_for(cfg: TrainConfig, iteration: int) -> PolicySpec:
                          action_scale=float(e.action_scale), observation=e.observation,
                          velocity_lead_s=float(e.velocity_lead_s),
                          key_interval_s=interval,
+                         # trained on the dense mocap: the add-on has only the keys' slerp
+                         reference="kinematic" if e.reference == "kinematic" else "slerp",
                          notes=f"trainer checkpoint after {iteration} PPO iterations, trained "
                                f"on the {e.reference} reference")
 

@@ -40,6 +40,7 @@ from .bake_options import (
     keys_in_range,
     load_controller,
     load_kinematic_model,
+    reference_kind,
 )
 from .report_text import kinematic_summary, physics_summary
 from .rig_read import armature_rest, bone_path, key_frames, pose_samples
@@ -142,12 +143,13 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
         controller, humanoid, spec = load_controller(options.policy)
         pushes = engine_pushes(options, mapped.rig_map.axes_quat_wxyz, frames[0], fps,
                                keys.duration_s)
-        reference, notes = engine_reference(options, keys, frames, fps)
+        kind = reference_kind(options, controller)
+        reference, notes = engine_reference(options, keys, frames, fps, kind)
         t_read = time.perf_counter() - t0
         result = yield from _simulate(keys, engine_kwargs(options, controller, humanoid, pushes,
                                                           frames, reference))
         summary = physics_summary(result.report.to_dict(), float(frames[0]), fps,
-                                  options.reference, getattr(controller, "observation", None),
+                                  kind, getattr(controller, "observation", None),
                                   notes)
         policy = spec.summary() if spec is not None else controller.name
     t_sim = time.perf_counter() - t0 - t_read

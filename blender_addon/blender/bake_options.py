@@ -83,10 +83,11 @@ class BakeOptions:
     kinematic_model: str = POLICY_AUTO
     """"auto" (the bundled ``assets/kinematic.onnx``) or a kinematic model file path: the
     kinematic preview's model, and the learned reference's."""
-    reference: str = REFERENCE_SLERP
+    reference: str | None = None
     """Physics mode: the dense motion a tracking controller follows between the keys (the key
     tracker's PD targets and the assist's target, a tracking policy's observation): "slerp" (the
-    keys' interpolation) or "kinematic" (the kinematic model's motion). A keys-only policy
+    keys' interpolation), "kinematic" (the kinematic model's motion), or None: what the
+    controller was trained on (``core.reference.preferred_reference``). A keys-only policy
     ignores it."""
 
     def check(self) -> None:
@@ -94,10 +95,10 @@ class BakeOptions:
         runs)."""
         if self.mode not in MODES:
             raise ValueError(f"mode {self.mode!r} is not one of {', '.join(MODES)}")
-        if self.reference not in REFERENCES:
+        if self.reference is not None and self.reference not in REFERENCES:
             raise ValueError(f"reference {self.reference!r} is not one of "
                              f"{', '.join(REFERENCES)}")
-        if self.mode == MODE_KINEMATIC and self.reference != REFERENCE_SLERP:
+        if self.mode == MODE_KINEMATIC and self.reference not in (None, REFERENCE_SLERP):
             raise ValueError("a reference only applies to the physics mode; the kinematic mode "
                              "simulates nothing")
         if not (np.isfinite(self.assist) and 0.0 <= self.assist <= 1.0):
@@ -165,15 +166,23 @@ def load_kinematic_model(choice: str, purpose: str = "the kinematic preview"):
     return km.KinematicModel(Path(choice))
 
 
-def engine_reference(options: BakeOptions, keys, key_frames: np.ndarray, fps: float
-                     ) -> tuple[object | None, list[str]]:
+def reference_kind(options: BakeOptions, controller) -> str:
+    """The reference a physics bake follows: the user's choice, else what the controller was
+    trained on."""
+    from ..core.reference import preferred_reference
+
+    return options.reference or preferred_reference(controller)
+
+
+def engine_reference(options: BakeOptions, keys, key_frames: np.ndarray, fps: float,
+                     kind: str) -> tuple[object | None, list[str]]:
     """(the engine's ``reference``, warnings) for a physics bake of ``keys`` (the very keys the
-    engine gets). "slerp": None (the engine's own default: the keys' slerp for a tracking
-    policy, the keys for the key tracker, which interpolates them the same way); "kinematic":
-    the kinematic model's motion through the keys, and a warning naming the key frames whose
-    spacing the model was not trained for. Raises ``KinematicModelError`` on a missing or
-    unusable model."""
-    if options.reference != REFERENCE_KINEMATIC:
+    engine gets) following reference ``kind`` (``reference_kind``'s). "slerp": None (the
+    engine's own default: the keys' slerp for a tracking policy, the keys for the key tracker,
+    which interpolates them the same way); "kinematic": the kinematic model's motion through
+    the keys, and a warning naming the key frames whose spacing the model was not trained for.
+    Raises ``KinematicModelError`` on a missing or unusable model."""
+    if kind != REFERENCE_KINEMATIC:
         return None, []
     from ..core.reference import kinematic_reference
 

@@ -207,6 +207,7 @@ class PIB_OT_check_policy(_ArmatureOperator):
     bl_label = "Check Policy"
 
     def execute(self, context):
+        from ..core.reference import preferred_reference
         from .bake import user_errors
         from .bake_options import load_controller
         from .props import policy_choice
@@ -219,8 +220,8 @@ class PIB_OT_check_policy(_ArmatureOperator):
             self.report({"ERROR"}, one_line(exc))
             return {"CANCELLED"}
         settings.policy_summary = spec.summary() if spec is not None else controller.name
-        if spec is not None:
-            settings.policy_key_interval = spec.key_interval_s
+        settings.policy_key_interval = spec.key_interval_s if spec is not None else (1.0, 1.0)
+        settings.policy_reference = preferred_reference(controller)
         self.report({"INFO"}, settings.policy_summary)
         return {"FINISHED"}
 

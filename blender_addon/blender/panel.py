@@ -18,12 +18,11 @@ from .bake_options import (
     MODE_KINEMATIC,
     MODE_PHYSICS,
     REFERENCE_KINEMATIC,
-    REFERENCE_SLERP,
     KeySpacing,
     spacing_checks,
 )
 from .mapping_logic import Detection, detect
-from .props import mapping_dict
+from .props import mapping_dict, shown_reference
 from .report_text import report_lines
 
 CATEGORY = "Physics In-between"
@@ -63,8 +62,8 @@ def keys_summary(obj, scene) -> tuple[KeySpacing, list[str]] | None:
     frames = key_frames(obj, source, slot, names, bones.get("Hips", ""))
     fps = scene.render.fps / scene.render.fps_base
     mode = MODE_KINEMATIC if settings.mode == "KINEMATIC" else MODE_PHYSICS
-    reference = REFERENCE_KINEMATIC if settings.reference == "KINEMATIC" else REFERENCE_SLERP
-    return spacing_checks(frames, fps, mode, reference, tuple(settings.policy_key_interval))
+    return spacing_checks(frames, fps, mode, shown_reference(settings),
+                          tuple(settings.policy_key_interval))
 
 
 class _Sub:
@@ -174,7 +173,7 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
         row.label(text=settings.policy_summary or "not checked yet")
         row.operator("physics_inbetween.check_policy", text="", icon="CHECKMARK")
         layout.prop(settings, "reference")
-        if settings.reference == "KINEMATIC":
+        if shown_reference(settings) == REFERENCE_KINEMATIC:
             _kinematic_model_field(layout, settings)
 
 

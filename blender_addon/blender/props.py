@@ -46,6 +46,8 @@ MODE_ITEMS = [
 ]
 
 REFERENCE_ITEMS = [
+    ("POLICY", "As the policy was trained", "follow what the policy was trained on (its file "
+     "says; the slerp of the keys for the key tracker)"),
     ("SLERP", "Slerp of the keys", "follow the keys' interpolation between them (the root "
      "linear, the joints slerped), as the key tracker and the paper's tracking baseline do"),
     ("KINEMATIC", "Learned motion (kinematic model)", "follow the kinematic model's motion "
@@ -78,7 +80,7 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
         name="Kinematic model", subtype="FILE_PATH",
         description="ONNX kinematic model for the preview and the learned reference; empty: "
                     "the bundled assets/kinematic.onnx")
-    reference: EnumProperty(name="Reference", items=REFERENCE_ITEMS, default="SLERP",
+    reference: EnumProperty(name="Reference", items=REFERENCE_ITEMS, default="POLICY",
                             description=REFERENCE_TIP)
     assist: FloatProperty(
         name="Assist", default=0.0, min=0.0, max=1.0, subtype="FACTOR",
@@ -91,6 +93,8 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
     policy_summary: StringProperty(name="Policy summary", default="")
     policy_key_interval: FloatVectorProperty(
         size=2, default=(1.0, 1.0), description="Key spacing (s) the checked policy supports")
+    policy_reference: StringProperty(
+        default="slerp", description="The reference the checked policy was trained on")
     use_in_place: BoolProperty(
         name="Bake in place", default=False,
         description="Overwrite the assigned action (a copy <action>_keys keeps the keys) "
@@ -131,6 +135,14 @@ def policy_choice(settings) -> str:
     return POLICY_AUTO
 
 
+def shown_reference(settings) -> str:
+    """The reference a physics bake will follow as far as the panel knows: the user's pick, or
+    for "As the policy was trained" the checked policy's (the bake reads the file itself)."""
+    if settings.reference == "POLICY":
+        return settings.policy_reference
+    return REFERENCE_KINEMATIC if settings.reference == "KINEMATIC" else REFERENCE_SLERP
+
+
 def bake_options(settings) -> BakeOptions:
     pushes = tuple(PushSpec(p.frame, p.body, tuple(p.direction), p.strength_n, p.duration_s)
                    for p in settings.pushes)
@@ -141,8 +153,8 @@ def bake_options(settings) -> BakeOptions:
                    if settings.use_frame_range else None)
     kinematic = bpy.path.abspath(settings.kinematic_path) if settings.kinematic_path else ""
     physics = settings.mode != "KINEMATIC"
-    reference = (REFERENCE_KINEMATIC if physics and settings.reference == "KINEMATIC"
-                 else REFERENCE_SLERP)  # the preview simulates nothing: no reference
+    reference = (None if not physics or settings.reference == "POLICY"  # preview: no reference
+                 else REFERENCE_KINEMATIC if settings.reference == "KINEMATIC" else REFERENCE_SLERP)
     return BakeOptions(policy=policy_choice(settings), seed=settings.seed, pushes=pushes,
                        random_pushes=random, frame_range=frame_range,
                        in_place=settings.use_in_place, bones=mapping_dict(settings),

@@ -42,6 +42,10 @@ class PolicySpec:
     (``core.sim.lead_targets``; kd/kp = 0.1 s makes the PD track the motion's velocity)."""
     observation: str = "keys"
     """"keys": the paper's keyframe state; "tracking": the baseline fed interpolated frames."""
+    reference: str = "slerp"
+    """The dense motion a tracking policy was trained to follow: "slerp" (the keys'
+    interpolation) or "kinematic" (the learned in-betweener's motion through the keys). The
+    add-on feeds it unless the user picks another; older files read as "slerp"."""
     conventions: dict = field(default_factory=lambda: dict(CONVENTIONS))
     spec_version: int = SPEC_VERSION
     notes: str = ""
@@ -90,6 +94,8 @@ class PolicySpec:
                        f"build runs {expected.control_hz} over {expected.physics_hz}")
         if self.action_mode not in ("residual", "absolute"):
             out.append(f"unknown action mode {self.action_mode!r}")
+        if self.reference not in ("slerp", "kinematic"):
+            out.append(f"unknown reference {self.reference!r} (this build has slerp, kinematic)")
         if self.conventions != expected.conventions:
             out.append(f"conventions {self.conventions}, expected {expected.conventions}")
         return out

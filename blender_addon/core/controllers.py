@@ -39,6 +39,7 @@ class KeyTracker:
     name = "key-tracker (non-learned)"
     observation = None  # needs no observation
     velocity_lead_s = 0.0
+    reference = "slerp"  # follows the keys' interpolation unless given another
 
     def act(self, obs: np.ndarray, base_ctrl: np.ndarray) -> np.ndarray:
         return base_ctrl
@@ -70,6 +71,7 @@ class OnnxPolicy:
         self.name = f"policy {path.name}"
         self.observation = self.spec.observation
         self.velocity_lead_s = float(self.spec.velocity_lead_s)
+        self.reference = self.spec.reference
 
     def act(self, obs: np.ndarray, base_ctrl: np.ndarray) -> np.ndarray:
         action = self.session.run([OUTPUT_NAME], {INPUT_NAME: obs.astype(np.float32)})[0]

@@ -15,6 +15,12 @@ from .keyframes import Keyframes
 REFERENCES = ("slerp", "kinematic")
 
 
+def preferred_reference(controller) -> str:
+    """The reference a controller follows unless the user picks another: what a policy was
+    trained on (its spec's ``reference``); the key tracker's is the slerp."""
+    return getattr(controller, "reference", "slerp")
+
+
 def slerp_reference(keys: Keyframes, fps: float = 30.0) -> Keyframes:
     """The keys' interpolation at every frame from the first key to the last, as keys."""
     frames = int(round(keys.duration_s * fps))

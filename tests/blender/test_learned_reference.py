@@ -60,6 +60,28 @@ def test_the_learned_reference_changes_the_motion_keeps_the_keys_and_is_reported
     assert "reference: learned motion (kinematic model)" in texts
 
 
+def test_a_policy_trained_on_the_learned_reference_gets_it_unless_the_user_picks(tmp_path):
+    """"As the policy was trained" (the default) reads the policy file's reference; Check
+    Policy shows it to the panel; an explicit pick wins."""
+    from policy_fixtures import linear_policy
+
+    from blender_addon.core.defaults import default_humanoid, expected_spec
+
+    policy = tmp_path / "tracking_kin.onnx"
+    linear_policy(policy, expected_spec(default_humanoid(), observation="tracking",
+                                        reference="kinematic", key_interval_s=(1 / 30, 1 / 30)))
+    obj = reference_rig("POLICY", seconds=2)
+    s = obj.physics_inbetween
+    s.policy_mode, s.policy_path = "FILE", str(policy)
+    assert bpy.ops.physics_inbetween.check_policy() == {"FINISHED"}
+    assert s.policy_reference == "kinematic"
+    assert bpy.ops.physics_inbetween.bake() == {"FINISHED"}
+    assert json.loads(s.report_json)["reference"] == "kinematic"
+    s.reference = "SLERP"
+    assert bpy.ops.physics_inbetween.bake() == {"FINISHED"}
+    assert json.loads(s.report_json)["reference"] == "slerp"
+
+
 def test_the_reference_is_built_from_the_keys_the_engine_gets(monkeypatch):
     """Same keys (rig mapping, times) for the reference and the engine; the model's motion is
     what reaches the engine."""
@@ -73,9 +95,9 @@ def test_the_reference_is_built_from_the_keys_the_engine_gets(monkeypatch):
         seen["engine_keys"], seen["reference"] = keys, kw["reference"]
         return real_engine(keys, **kw)
 
-    def spy_reference(options, keys, frames, fps):
+    def spy_reference(options, keys, frames, fps, kind):
         seen["reference_keys"] = keys
-        return real_ref(options, keys, frames, fps)
+        return real_ref(options, keys, frames, fps, kind)
 
     monkeypatch.setattr(engine, "run_inbetween", spy_engine)
     monkeypatch.setattr(bake_mod, "engine_reference", spy_reference)
@@ -98,16 +120,20 @@ def test_the_policy_panel_offers_the_reference_and_its_model_in_physics_mode_onl
     s = obj.physics_inbetween
     log = draw(panel.PIB_PT_policy).log
     assert ("prop", "reference", False) in log and ("prop", "kinematic_path", False) not in log
+    assert s.reference == "POLICY" and bake_options(s).reference is None  # the policy's own
+    s.policy_reference = "kinematic"  # what Check Policy found in the file
+    assert ("prop", "kinematic_path", False) in draw(panel.PIB_PT_policy).log
+    s.policy_reference = "slerp"
     s.reference = "KINEMATIC"
     log = draw(panel.PIB_PT_policy).log
     assert ("prop", "reference", False) in log and ("prop", "kinematic_path", False) in log
     assert bake_options(s).reference == "kinematic"
     s.mode = "KINEMATIC"
     assert ("prop", "reference", False) not in draw(panel.PIB_PT_policy).log
-    assert bake_options(s).reference == "slerp"  # the preview simulates nothing
+    assert bake_options(s).reference is None  # the preview simulates nothing
     prop = s.bl_rna.properties["reference"]
     assert "key tracker" in prop.description and "tracking policy" in prop.description
-    assert [i.name for i in prop.enum_items] == ["Slerp of the keys",
+    assert [i.name for i in prop.enum_items] == ["As the policy was trained", "Slerp of the keys",
                                                  "Learned motion (kinematic model)"]
 
 

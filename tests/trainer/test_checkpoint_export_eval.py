@@ -100,6 +100,13 @@ def test_export_matches_torch_on_real_observations_and_loads_in_the_core(policy,
     ctrl = OnnxPolicy(path, expected_spec(default_humanoid()))  # validates the spec
     assert ctrl.spec.action_mode == "residual" and ctrl.spec.observation == "keys"
     state = load_checkpoint(run[0] / "last.pt")
+    assert state["config"]["env"]["reference"] == "mocap" and ctrl.reference == "slerp"
+    from trainer.config import config_from_dict
+    from trainer.export import spec_for
+
+    kin = config_from_dict({**state["config"], "env": {**state["config"]["env"],
+                                                         "reference": "kinematic"}})
+    assert spec_for(kin, 1).reference == "kinematic"  # the add-on feeds what it trained on
     obs = state["env"]["obs_policy"].numpy()
     _, torch_actor = actor_from_checkpoint(state)
     with torch.no_grad():
