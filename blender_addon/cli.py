@@ -102,7 +102,7 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
     from .core.defaults import DEFAULT_POLICY_FILE, default_humanoid, expected_spec
     from .core.engine import inbetween
     from .core.keyframes import keys_every
-    from .core.reference import preferred_reference
+    from .core.reference import engine_reference, preferred_reference
 
     pushes = [parse_push(s) for s in args.push]
     loaded = load_bvh_clip(args.input, rig=args.rig)
@@ -115,13 +115,14 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
         humanoid = default_humanoid()
         controller = OnnxPolicy(policy_path, expected_spec(humanoid))
     kind = args.reference or preferred_reference(controller)
-    reference = None
+    model = None
     if kind == "kinematic":
         from .core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
-        from .core.reference import kinematic_reference
 
-        reference = kinematic_reference(keys, KinematicModel(args.kinematic_model
-                                                             or DEFAULT_KINEMATIC_FILE))
+        model = KinematicModel(args.kinematic_model or DEFAULT_KINEMATIC_FILE)
+    reference, kind, notes = engine_reference(keys, kind, model)
+    for note in notes:
+        print(f"warning: {note}", file=sys.stderr)
     result = inbetween(keys, controller=controller, humanoid=humanoid, pushes=pushes,
                        random_push_seed=args.random_pushes, seed=args.seed, reference=reference,
                        out_fps=loaded.clip.fps, assist=args.assist,

@@ -144,7 +144,7 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
         pushes = engine_pushes(options, mapped.rig_map.axes_quat_wxyz, frames[0], fps,
                                keys.duration_s)
         kind = reference_kind(options, controller)
-        reference, notes = engine_reference(options, keys, frames, fps, kind)
+        reference, kind, notes = engine_reference(options, keys, frames, fps, kind)
         t_read = time.perf_counter() - t0
         result = yield from _simulate(keys, engine_kwargs(options, controller, humanoid, pushes,
                                                           frames, reference))

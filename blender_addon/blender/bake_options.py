@@ -175,21 +175,23 @@ def reference_kind(options: BakeOptions, controller) -> str:
 
 
 def engine_reference(options: BakeOptions, keys, key_frames: np.ndarray, fps: float,
-                     kind: str) -> tuple[object | None, list[str]]:
-    """(the engine's ``reference``, warnings) for a physics bake of ``keys`` (the very keys the
-    engine gets) following reference ``kind`` (``reference_kind``'s). "slerp": None (the
-    engine's own default: the keys' slerp for a tracking policy, the keys for the key tracker,
-    which interpolates them the same way); "kinematic": the kinematic model's motion through
-    the keys, and a warning naming the key frames whose spacing the model was not trained for.
-    Raises ``KinematicModelError`` on a missing or unusable model."""
-    if kind != REFERENCE_KINEMATIC:
-        return None, []
-    from ..core.reference import kinematic_reference
+                     kind: str) -> tuple[object | None, str, list[str]]:
+    """(the engine's ``reference``, the kind followed, warnings) for a physics bake of ``keys``
+    (the very keys the engine gets) following reference ``kind`` (``reference_kind``'s).
+    "slerp": None (the engine's own default: the keys' slerp for a tracking policy, the keys
+    for the key tracker, which interpolates them the same way); "kinematic": the kinematic
+    model's motion through the keys (or the slerp where that motion is no body's, see
+    ``core.reference.engine_reference``), and a warning naming the key frames whose spacing the
+    model was not trained for. Raises ``KinematicModelError`` on a missing or unusable model."""
+    from ..core import reference as ref
 
+    if kind != REFERENCE_KINEMATIC:
+        return None, kind, []
     model = load_kinematic_model(options.kinematic_model, "the learned reference")
     spacing = key_spacing(key_frames, fps, tuple(model.spec.key_interval_s), "kinematic model")
     notes = [f"learned reference: {spacing.warning()}"] if spacing.warning() else []
-    return kinematic_reference(keys, model), notes
+    reference, kind, fallback = ref.engine_reference(keys, kind, model)
+    return reference, kind, notes + fallback
 
 
 def engine_kwargs(options: BakeOptions, controller, humanoid, pushes: list,

@@ -191,6 +191,29 @@ class KinematicResult:
     contact_joints: tuple[str, ...]
     model_time_s: float  # features + ONNX Runtime + composition
     warnings: list[str]
+    implausible: str = ""  # why no body could make this motion ('' if one could)
+
+
+# A plausible in-between, in hips heights: on all 184 Bandai validation clips the model's root
+# stays within 0.08 of the keys' height range and moves under 4.8 per second; on the CMU test
+# rigs (unlike its training data) it left that range by 0.6-5.4 and moved at 14-192 per second.
+MAX_ROOT_HEIGHT_EXCESS_HIPS = 0.3
+MAX_ROOT_SPEED_HIPS_PER_S = 8.6  # twice the fastest 1 s of the training set
+
+
+def implausible_motion(clip: CanonicalClip, keys: Keyframes) -> str:
+    """Why ``clip`` (the model's motion through ``keys``, same skeleton) is no body's motion:
+    its root far above or below the keys' heights, or faster than any run; '' if plausible."""
+    hips = float(keys.skeleton.offsets_m[0, 2])
+    z, key_z = clip.root_pos_m[:, 2], keys.root_pos_m[:, 2]
+    excess = max(float(key_z.min() - z.min()), float(z.max() - key_z.max())) / hips
+    steps = np.linalg.norm(np.diff(clip.root_pos_m, axis=0), axis=1) * clip.fps / hips
+    speed = float(steps.max()) if len(steps) else 0.0
+    if excess <= MAX_ROOT_HEIGHT_EXCESS_HIPS and speed <= MAX_ROOT_SPEED_HIPS_PER_S:
+        return ""
+    return (f"the kinematic model's motion is no body's (root {excess:.1f} hips heights beyond "
+            f"the keys' heights, {speed:.0f} hips heights per second at its fastest): these "
+            f"keys or this rig are unlike its training data")
 
 
 class KinematicModel:
@@ -267,5 +290,7 @@ class KinematicModel:
         out.local_quat_wxyz[frame] = quat_normalize(keys.local_quat_wxyz[key])
         if not (np.all(np.isfinite(out.root_pos_m)) and np.all(np.isfinite(out.local_quat_wxyz))):
             raise KinematicModelError(f"{self.path.name} produced non-finite poses")
+        problem = implausible_motion(out, keys)
         return KinematicResult(out, contact[gap, slot], self.spec.contact_joints,
-                               time.perf_counter() - t_start, warnings)
+                               time.perf_counter() - t_start, warnings + ([problem] if problem
+                                                                          else []), problem)

@@ -31,9 +31,30 @@ def slerp_reference(keys: Keyframes, fps: float = 30.0) -> Keyframes:
 
 def kinematic_reference(keys: Keyframes, model, fps: float = 30.0) -> Keyframes:
     """The kinematic in-betweener's motion through ``keys`` (a ``KinematicModel``), as keys."""
-    clip = model.inbetween(keys, out_fps=fps).clip
+    return _as_keys(model.inbetween(keys, out_fps=fps).clip, keys, fps)
+
+
+def _as_keys(clip, keys: Keyframes, fps: float) -> Keyframes:
     t = keys.times_s[0] + np.arange(clip.num_frames) / fps
     return Keyframes(t, clip.root_pos_m, clip.local_quat_wxyz, keys.skeleton)
+
+
+def engine_reference(keys: Keyframes, kind: str, model=None, fps: float = 30.0
+                     ) -> tuple[Keyframes | None, str, list[str]]:
+    """(the engine's ``reference``, the kind followed, warnings) for reference ``kind``.
+    "slerp": None (the engine's own). "kinematic": the model's motion through the keys, unless
+    no body could make it (the model extrapolating on a rig or keys unlike its training data,
+    ``implausible_motion``): then the keys' slerp, with the reason, rather than a simulation
+    chasing a root metres under the floor."""
+    if kind == "slerp":
+        return None, kind, []
+    if kind != "kinematic":
+        raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {kind!r}")
+    result = model.inbetween(keys, out_fps=fps)
+    if result.implausible:
+        return None, "slerp", [f"learned reference not used: {result.implausible}; followed "
+                               "the keys' slerp instead"]
+    return _as_keys(result.clip, keys, fps), kind, []
 
 
 def dense_reference(keys: Keyframes, kind: str = "slerp", kinematic_model=None,
