@@ -151,6 +151,17 @@ def test_a_policy_trained_on_the_learned_reference_gets_it_by_default(tmp_path, 
     assert "(kinematic reference)" in capsys.readouterr().out
 
 
+def test_a_learned_reference_no_body_could_follow_is_replaced_and_said(tmp_path, capsys):
+    from fixture_paths import CMU_FBX
+
+    report = tmp_path / "r.json"
+    assert main(["inbetween", str(CMU_FBX), "--out", str(tmp_path / "o.bvh"), "--policy", "none",
+                 "--reference", "kinematic", "--report", str(report)]) == 0
+    err = capsys.readouterr().err
+    assert "learned reference not used" in err and "unlike its training data" in err
+    assert json.loads(report.read_text())["reference"] == "slerp"
+
+
 def test_reference_is_refused_in_kinematic_mode(tmp_path, capsys):
     code = main(["inbetween", str(BANDAI_WALK), "--out", str(tmp_path / "o.bvh"), "--mode",
                  "kinematic", "--reference", "kinematic"])
