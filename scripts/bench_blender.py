@@ -3,8 +3,9 @@
     .venv-test/bin/python scripts/bench_blender.py [CLIP.bvh] [--repeats 5] [--json]
 
 Imports the clip with Blender's BVH importer, keeps keys every 30 frames over its first 10 s,
-and bakes it repeatedly with the add-on's bake path: physics (key tracker, assist 0 and 1) and
-the kinematic preview; prints the median of each phase. Run with the bpy module.
+and bakes it repeatedly with the add-on's bake path: physics (the default policy and the key
+tracker, assist 0 and 1) and the kinematic preview; prints the median of each phase. Run with
+the bpy module.
 """
 
 from __future__ import annotations
@@ -40,7 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     keys = key_frames_wanted(f0, float(scene.frame_end), 30, 300)
     thin_to_keys(obj, keys)
     scene.frame_end = int(keys[-1])
-    configs = {"physics, key tracker, assist 0": BakeOptions(policy=POLICY_TRACKER),
+    configs = {"physics, default policy, assist 0": BakeOptions(),
+               "physics, default policy, assist 1": BakeOptions(assist=1.0),
+               "physics, key tracker, assist 0": BakeOptions(policy=POLICY_TRACKER),
                "physics, key tracker, assist 1": BakeOptions(policy=POLICY_TRACKER, assist=1.0),
                "kinematic preview": BakeOptions(mode="kinematic")}
     blender_addon.register()

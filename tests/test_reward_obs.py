@@ -86,3 +86,12 @@ def test_observation_has_the_contract_size_and_is_heading_invariant(bandai_walk,
 def test_time_to_arrival_embedding_separates_nearby_times():
     e = tta_embedding(np.array([0.0, 1 / 30, 0.5]))
     assert np.linalg.norm(e[0] - e[1]) > 0.1 and np.linalg.norm(e[0] - e[2]) > 0.5
+
+
+def test_the_fast_cross_product_is_numpys_with_broadcasting():
+    from blender_addon.core.rotations import cross
+
+    rng = np.random.default_rng(7)
+    a, b = rng.normal(size=(5, 21, 3)), rng.normal(size=(21, 3))
+    assert np.allclose(cross(a, b), np.cross(a, b))
+    assert np.allclose(cross(a[0, 0], b), np.cross(a[0, 0], b))

@@ -14,7 +14,7 @@ import numpy as np
 
 from .humanoid import HINGE_AXES
 from .kinematics import QposLayout, pose_to_qpos, qpos_to_pose
-from .rotations import heading_angle, quat_from_yaw, quat_rotate
+from .rotations import cross, heading_angle, quat_from_yaw, quat_rotate
 from .skeleton import END_EFFECTORS, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS
 
 
@@ -69,7 +69,7 @@ def features_from_datas(model, datas, layout: QposLayout, body_ids: np.ndarray) 
     cvel = np.stack([d.cvel[body_ids] for d in datas])  # [ang, lin] at the subtree com of root
     root_com = np.stack([d.subtree_com[model.body_rootid[body_ids]] for d in datas])
     ang = cvel[..., :3]
-    lin = cvel[..., 3:] + np.cross(ang, pos - root_com)
+    lin = cvel[..., 3:] + cross(ang, pos - root_com)
     for d in datas:
         mujoco.mj_subtreeVel(model, d)
     root = body_ids[0]
