@@ -43,7 +43,7 @@ def main() -> int:
     original = obj.animation_data.action.name
     baked = {}
     s = obj.physics_inbetween
-    s.policy_mode = "TRACKER"
+    s.policy_mode = "DEFAULT"  # the policy bundled in the zip
     for mode in ("PHYSICS", "KINEMATIC"):
         s.mode, s.kinematic_path = mode, kinematic
         done = bpy.ops.physics_inbetween.bake()
@@ -52,7 +52,8 @@ def main() -> int:
                                                 action_io.assigned_slot(obj))
                   if fc.data_path == 'pose.bones["Hips"].location')
         baked[mode] = {"result": sorted(done), "action": obj.animation_data.action.name,
-                       "frames": len(fc.keyframe_points), "mode": report["mode"]}
+                       "frames": len(fc.keyframe_points), "mode": report["mode"],
+                       "policy": report.get("policy", "")}
     print(json.dumps({
         "missing_before": missing_before, "install": sorted(result), "enabled": enabled,
         "addon_file": sys.modules[package].__file__, "mujoco_file": mujoco.__file__,

@@ -122,7 +122,8 @@ def test_the_built_zip_holds_the_add_on_its_manifest_and_this_platforms_wheels(b
     assert all(f"-{TAG}-{TAG}-" in w and "x86_64" in w for w in wheels)
     for need in ("__init__.py", "batch.py", "blender/panel.py", "blender/bake.py",
                  "blender/report_text.py", "core/engine.py", "core/kinematic_model.py",
-                 "assets/default_skeleton.json"):
+                 "assets/default_skeleton.json", "assets/policy.onnx",
+                 "assets/policy.LICENSE.md"):
         assert need in names
     assert not [n for n in names if "numpy" in n or "__pycache__" in n or "/clips/" in n]
 
@@ -149,3 +150,4 @@ def test_the_zip_installs_enables_and_bakes_in_a_bpy_without_mujoco_or_onnxrunti
         assert baked["result"] == ["FINISHED"] and baked["mode"] == mode.lower()
         assert baked["action"] == found["original"] + suffix
         assert baked["frames"] == 271  # one key per frame, frames 1-271
+    assert found["baked"]["PHYSICS"]["policy"].startswith("tracking policy v1")  # the bundled one
