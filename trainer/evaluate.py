@@ -24,7 +24,7 @@ from blender_addon.core.defaults import default_humanoid, expected_spec
 from blender_addon.core.engine import inbetween
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematics import QposLayout
-from blender_addon.core.reference import kinematic_reference
+from blender_addon.core.reference import engine_reference
 
 from .data import ClipSet, load_clips, read_split
 from .metrics import aggregate, binned_curve, clip_metrics, phase_of_frames
@@ -59,9 +59,10 @@ def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, m
     clip = CanonicalClip(root, rot, 30.0, humanoid.skeleton, name)
     keys = keys_every(clip, interval_s)
     key_frames = np.round(keys.times_s * 30).astype(int)
-    # a tracking controller follows a dense reference: the learned one if given, else the
-    # engine's default (the keys' slerp for a tracking policy, as the paper's baseline)
-    reference = kinematic_reference(keys, kinematic) if kinematic is not None else None
+    # a tracking controller follows a dense reference: the learned one if given (as the add-on
+    # builds it, with its fallback), else the engine's default (the keys' slerp for a tracking
+    # policy, as the paper's baseline)
+    reference = engine_reference(keys, "kinematic", kinematic)[0] if kinematic is not None else None
     t0 = time.perf_counter()
     res = inbetween(keys, controller=controller, reference=reference, humanoid=humanoid,
                     pushes=pushes, random_push_seed=push_seed, seed=seed, assist=assist)

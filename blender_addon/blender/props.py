@@ -135,12 +135,17 @@ def policy_choice(settings) -> str:
     return POLICY_AUTO
 
 
+def picked_reference(settings) -> str | None:
+    """The reference the user picked; None for "As the policy was trained"."""
+    if settings.reference == "POLICY":
+        return None
+    return REFERENCE_KINEMATIC if settings.reference == "KINEMATIC" else REFERENCE_SLERP
+
+
 def shown_reference(settings) -> str:
     """The reference a physics bake will follow as far as the panel knows: the user's pick, or
-    for "As the policy was trained" the checked policy's (the bake reads the file itself)."""
-    if settings.reference == "POLICY":
-        return settings.policy_reference
-    return REFERENCE_KINEMATIC if settings.reference == "KINEMATIC" else REFERENCE_SLERP
+    the checked policy's (the bake reads the file itself)."""
+    return picked_reference(settings) or settings.policy_reference
 
 
 def bake_options(settings) -> BakeOptions:
@@ -153,8 +158,7 @@ def bake_options(settings) -> BakeOptions:
                    if settings.use_frame_range else None)
     kinematic = bpy.path.abspath(settings.kinematic_path) if settings.kinematic_path else ""
     physics = settings.mode != "KINEMATIC"
-    reference = (None if not physics or settings.reference == "POLICY"  # preview: no reference
-                 else REFERENCE_KINEMATIC if settings.reference == "KINEMATIC" else REFERENCE_SLERP)
+    reference = picked_reference(settings) if physics else None  # the preview follows nothing
     return BakeOptions(policy=policy_choice(settings), seed=settings.seed, pushes=pushes,
                        random_pushes=random, frame_range=frame_range,
                        in_place=settings.use_in_place, bones=mapping_dict(settings),
