@@ -24,16 +24,23 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     pr = sub.add_parser("prepare", help="retarget a folder of BVH clips onto the default "
                         "humanoid once and cache them (.npz)")
-    pr.add_argument("data_dir", type=Path, help="folder of .bvh files")
+    pr.add_argument("data_dir", type=Path, nargs="+", help="folders of .bvh files (several: "
+                    "one cache of all, e.g. Bandai-Namco datasets 2 and 1)")
     pr.add_argument("--rig", default="auto", help="auto or a preset: bandai, lafan1, "
                     "cmu_cgspeed, cmu_fbx, mixamo")
     pr.add_argument("--out", type=Path, required=True, help="cache file to write (.npz)")
     pr.add_argument("--split-out", type=Path, default=None,
                     help="also write the train/validation split of the clips here (.json)")
-    sp = sub.add_parser("split", help="write the train/validation split (by take id within "
-                        "each content+style) of a cache or BVH folder")
-    sp.add_argument("data", help="cache (.npz) or folder of .bvh files")
+    sp = sub.add_parser("split", help="write a split of a cache or BVH folders: by take id "
+                        "within each content+style (default), or --by-style (whole styles and "
+                        "whole content+style groups held out; trainer/splits/style_split.json)")
+    sp.add_argument("data", nargs="+", help="cache (.npz) or folders of .bvh files")
     sp.add_argument("--out", type=Path, required=True, help="split file to write (.json)")
+    sp.add_argument("--by-style", action="store_true", help="the style split: held-out styles, "
+                    "validation groups, training (trainer.data.make_style_split)")
+    sp.add_argument("--cmu", type=Path, default=None, metavar="FOLDER", help="with --by-style: "
+                    "the CMU clips in FOLDER and its subfolders that the core's loader maps, as "
+                    "a separate cross-dataset set 'cmu'")
     tr = sub.add_parser("train", help="PPO training (checkpoints, TensorBoard logs)")
     tr.add_argument("--config", type=Path, default=None, help="TOML config (default: "
                     "trainer/configs/default.toml, or the checkpoint's with --resume)")
@@ -61,7 +68,14 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--baseline", default="tracker", help="comparison: 'tracker' (key "
                     "tracker), a tracking-policy ONNX file (fed interpolated keys), or 'none'")
     ev.add_argument("--split", default="", help="evaluate only this split file's validation "
-                    "clips")
+                    "clips (or the --set chosen)")
+    ev.add_argument("--set", default="validation", dest="split_set",
+                    choices=("validation", "heldout_styles", "training"),
+                    help="which set of --split to evaluate (heldout_styles: the style split's "
+                    "held-out styles; default validation)")
+    ev.add_argument("--cmu", default=None, metavar="FOLDER", help="also evaluate the CMU clips "
+                    "in FOLDER and its subfolders (or a cache .npz), reported separately under "
+                    "'cmu' in metrics.json")
     ev.add_argument("--assist", type=float, default=0.0, metavar="A",
                     help="pelvis assist 0..1 for both controllers (0: the quality figures)")
     ev.add_argument("--reference", choices=("slerp", "kinematic"), default="slerp",
@@ -101,9 +115,9 @@ def _progress(desc: str):
 
 
 def cmd_prepare(args) -> int:
-    from .data import make_split, retarget_folder, save_cache
+    from .data import make_split, retarget_folders, save_cache
 
-    clips = retarget_folder(args.data_dir, args.rig, progress=_progress("retarget"))
+    clips = retarget_folders(args.data_dir, args.rig, progress=_progress("retarget"))
     save_cache(clips, args.out)
     print(f"{args.out}: {len(clips)} clips, {clips.total_frames()} frames at 30 fps; "
           f"{len(clips.skipped)} skipped")
@@ -121,15 +135,46 @@ def _write_split(split: dict, out: Path) -> None:
           "clips")
 
 
-def cmd_split(args) -> int:
-    from .data import load_clips, make_split
+def _cmu_names(folder: Path) -> tuple[list[str], list[str]]:
+    """Names of the BVH files under ``folder`` the core's loader maps (rig auto), and the
+    others with the reason."""
+    from blender_addon.core.clip import load_bvh_clip
 
-    source = Path(args.data)
-    if source.is_dir():
-        names = sorted(p.stem for p in source.iterdir() if p.suffix.lower() == ".bvh")
-    else:
-        names = list(load_clips(source).names)
-    _write_split(make_split(names), args.out)
+    from .data import _bvh_files
+
+    names, skipped = [], []
+    for path in _bvh_files(folder, recursive=True):
+        try:
+            load_bvh_clip(path, rig="auto")
+            names.append(path.stem)
+        except Exception as exc:  # noqa: BLE001 - reported, not hidden
+            skipped.append(f"{path.name}: {type(exc).__name__}: {exc}")
+    return names, skipped
+
+
+def cmd_split(args) -> int:
+    from .data import load_clips, make_split, make_style_split
+
+    names = []
+    for item in args.data:
+        source = Path(item)
+        if source.is_dir():
+            names += sorted(p.stem for p in source.iterdir() if p.suffix.lower() == ".bvh")
+        else:
+            names += list(load_clips(source).names)
+    if not args.by_style:
+        if args.cmu:
+            raise ValueError("--cmu needs --by-style")
+        _write_split(make_split(names), args.out)
+        return 0
+    cmu, skipped = _cmu_names(args.cmu) if args.cmu else ([], [])
+    split = make_style_split(names, cmu, cmu_source=str(args.cmu or ""))
+    if skipped:
+        split["cmu_not_mapped"] = skipped
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(split, indent=1) + "\n")
+    print(f"{args.out}: " + ", ".join(f"{v} {k}" for k, v in split["counts"].items())
+          + (f"; {len(skipped)} CMU files not mapped" if skipped else ""))
     return 0
 
 
@@ -197,14 +242,16 @@ def cmd_evaluate(args) -> int:
     m = evaluate(args.policy, args.data, args.out, args.interval, args.pushes, args.baseline,
                  args.split, args.max_clips, args.seed, progress=_progress("evaluate"),
                  kinematic_model=args.kinematic_model, min_seconds=args.min_seconds,
-                 assist=args.assist, reference=args.reference)
-    for role in ("policy", "baseline"):
-        if isinstance(m.get(role), dict):  # "baseline" is None with --policy baseline
-            a = m[role]["aggregate"]
-            print(f"{role:>8} ({m['controllers'][role]}): {a['clips']} clips, falls "
-                  f"{100 * a['fall_rate']:.0f} %, key MPJPE {100 * a['key_mpjpe_m']:.1f} cm, "
-                  f"in-between MPJPE {100 * a['inbetween_mpjpe_m']:.1f} cm, reward "
-                  f"{a['mean_reward']:.3f}")
+                 assist=args.assist, reference=args.reference, split_set=args.split_set,
+                 cmu=args.cmu)
+    for label, part in ((m.get("split_set") or "", m), ("cmu", m.get("cmu") or {})):
+        for role in ("policy", "baseline"):
+            if isinstance(part.get(role), dict):  # "baseline" is None with --policy baseline
+                a = part[role]["aggregate"]
+                print(f"{label:>14} {role:>8} ({m['controllers'][role]}): {a['clips']} clips, "
+                      f"falls {100 * a['fall_rate']:.0f} %, key MPJPE "
+                      f"{100 * a['key_mpjpe_m']:.1f} cm, in-between MPJPE "
+                      f"{100 * a['inbetween_mpjpe_m']:.1f} cm, reward {a['mean_reward']:.3f}")
     if "kinematic" in m:
         k = m["kinematic"]["evaluation"]["methods"]
         print("kinematic: " + ", ".join(f"{x} L2P {k[x]['L2P']:.3f} L2Q {k[x]['L2Q']:.3f} "

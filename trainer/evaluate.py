@@ -26,7 +26,8 @@ from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematics import QposLayout
 from blender_addon.core.reference import engine_reference
 
-from .data import ClipSet, load_clips, read_split
+from .data import ClipSet, held_out_names, load_clips, load_cmu, read_split
+from .data import split_set as names_of_set
 from .metrics import aggregate, binned_curve, clip_metrics, phase_of_frames
 
 
@@ -80,36 +81,46 @@ def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, m
 
 
 def kinematic_figures(model_path: str | Path, every: ClipSet, clips: ClipSet,
-                      interval_s: float, split: str = "") -> dict:
-    """The kinematic model's evaluation beside slerp on ``clips``; L2P is normalised over the
-    split's training clips in ``every`` (without a split: the clips of ``every`` not
-    evaluated), or over ``clips`` if there are none."""
+                      interval_s: float, split: str = "", set_name: str = "validation",
+                      more_sets: dict | None = None) -> dict:
+    """The kinematic model's evaluation beside slerp on ``clips`` (and ``more_sets``); L2P is
+    normalised over the split's training clips in ``every`` (without a split: the clips of
+    ``every`` not evaluated), or over ``clips`` if there are none."""
     from .kinematic.evaluate import run_evaluate
 
-    held_out = set(read_split(split)["validation"]) if split else set(clips.names)
+    held_out = held_out_names(read_split(split)) if split else set(clips.names)
     rest = [n for n in every.names if n not in held_out]
     return run_evaluate(model_path, every.select(rest) if rest else clips, clips,
-                        default_humanoid().skeleton, interval_s, log=lambda *_: None)
+                        default_humanoid().skeleton, interval_s, log=lambda *_: None,
+                        set_name=set_name, more_sets=more_sets)
 
 
 def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
              pushes: str | None = None, baseline: str = "tracker", split: str = "",
              max_clips: int = 0, seed: int = 0, progress=None, min_seconds: float = 0.0,
              kinematic_model: str | None = None, assist: float = 0.0,
-             reference: str = "slerp") -> dict:
+             reference: str = "slerp", split_set: str = "validation",
+             cmu: str | Path | None = None) -> dict:
+    """``split_set``: which set of ``split`` to evaluate (validation, heldout_styles,
+    training). ``cmu``: a folder (or cache) of CMU clips evaluated the same way and reported
+    separately under "cmu"."""
     clips: ClipSet = load_clips(data)
     every = clips
     if split:
-        wanted = [n for n in read_split(split)["validation"] if n in set(clips.names)]
-        clips = clips.select(wanted)
-    if min_seconds > 0:  # the quality gates are measured on clips of at least 3 s
-        clips = clips.select([n for i, n in enumerate(clips.names)
-                              if (len(clips.root_pos_m[i]) - 1) / 30.0 >= min_seconds])
-    if not clips.names:
-        raise ValueError(f"no clips of {data} left to evaluate (split {split or 'none'}, "
-                         f"at least {min_seconds:g} s)")
-    if max_clips:
-        clips = clips.select(clips.names[:max_clips])
+        wanted = set(names_of_set(split, split_set))
+        clips = clips.select([n for n in clips.names if n in wanted])
+
+    def usable(c: ClipSet, what: str) -> ClipSet:
+        if min_seconds > 0:  # the quality gates are measured on clips of at least 3 s
+            c = c.select([n for i, n in enumerate(c.names)
+                          if (len(c.root_pos_m[i]) - 1) / 30.0 >= min_seconds])
+        if not c.names:
+            raise ValueError(f"no clips of {what} left to evaluate (at least "
+                             f"{min_seconds:g} s)")
+        return c.select(c.names[:max_clips]) if max_clips else c
+
+    clips = usable(clips, f"{data} (split {split or 'none'}, set {split_set})")
+    cmu_clips = usable(load_cmu(cmu), str(cmu)) if cmu else None
     push_list, push_seed = parse_pushes(pushes)
     runs = {"policy": make_controller(policy)}
     if policy not in ("baseline", "tracker") and baseline != "none":
@@ -124,29 +135,41 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
         learned = KinematicModel(kinematic_model or DEFAULT_KINEMATIC_FILE)
     elif reference != "slerp":
         raise ValueError(f"--reference must be slerp or kinematic, got {reference!r}")
-    results = {}
-    work = [(role, i) for role in runs for i in range(len(clips))]
-    for role, i in (progress(work) if progress else work):
-        fig, reward, phase = run_clip(clips.names[i], clips.root_pos_m[i],
-                                      clips.local_quat_wxyz[i], runs[role], interval_s,
-                                      push_list, push_seed, seed, model, layout, assist,
-                                      learned)
-        r = results.setdefault(role, {"per_clip": [], "reward": [], "phase": []})
-        r["per_clip"].append(fig)
-        r["reward"].append(reward)
-        r["phase"].append(phase)
+    def run_set(c: ClipSet) -> dict:
+        results = {}
+        work = [(role, i) for role in runs for i in range(len(c))]
+        for role, i in (progress(work) if progress else work):
+            fig, reward, phase = run_clip(c.names[i], c.root_pos_m[i], c.local_quat_wxyz[i],
+                                          runs[role], interval_s, push_list, push_seed, seed,
+                                          model, layout, assist, learned)
+            r = results.setdefault(role, {"per_clip": [], "reward": [], "phase": []})
+            r["per_clip"].append(fig)
+            r["reward"].append(reward)
+            r["phase"].append(phase)
+        return results
+
+    def summary(results: dict) -> dict:
+        out = {}
+        for role, r in results.items():
+            phase, reward = np.concatenate(r["phase"]), np.concatenate(r["reward"])
+            out[role] = {"aggregate": aggregate(r["per_clip"]), "per_clip": r["per_clip"],
+                         "figure3_reward_by_phase": binned_curve(phase, reward)}
+        return out
+
+    results = run_set(clips)
     metrics = {"policy": policy, "baseline": baseline if "baseline" in runs else None,
                "controllers": {role: runs[role].name for role in runs},
                "interval_s": interval_s, "pushes": pushes or "none", "seed": seed,
                "data": str(data), "split": split or None,
+               "split_set": split_set if split else None, "cmu": None,
                "min_seconds": min_seconds, "assist": assist, "reference": reference}
-    for role, r in results.items():
-        phase, reward = np.concatenate(r["phase"]), np.concatenate(r["reward"])
-        metrics[role] = {"aggregate": aggregate(r["per_clip"]), "per_clip": r["per_clip"],
-                         "figure3_reward_by_phase": binned_curve(phase, reward)}
+    metrics |= summary(results)
+    if cmu_clips is not None:  # the cross-dataset set, on its own
+        metrics["cmu"] = {"data": str(cmu), **summary(run_set(cmu_clips))}
     if kinematic_model:
-        metrics["kinematic"] = kinematic_figures(kinematic_model, every, clips, interval_s,
-                                                 split)
+        metrics["kinematic"] = kinematic_figures(
+            kinematic_model, every, clips, interval_s, split, split_set if split else "clips",
+            {"cmu": cmu_clips} if cmu_clips is not None else None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1))

@@ -39,7 +39,8 @@ def build_parser(prog: str = "python -m trainer.kinematic") -> argparse.Argument
     sub = p.add_subparsers(dest="command", required=True)
     pr = sub.add_parser("prepare", help="retarget a BVH folder onto the default humanoid at "
                         "30 fps once and cache it (.npz) for train / export / evaluate")
-    pr.add_argument("source", help="folder of BVH files (e.g. the Bandai-Namco ds-2 folder)")
+    pr.add_argument("source", nargs="+", help="folders of BVH files (e.g. the Bandai-Namco "
+                    "ds-2 and ds-1 folders: one cache of both)")
     pr.add_argument("--out", default=TrainConfig.data, help=f"cache (default {TrainConfig.data})")
     pr.add_argument("--rig", default="auto")
     tr = sub.add_parser("train", help="train on the training split; writes OUT/model.pt and "
@@ -61,6 +62,15 @@ def build_parser(prog: str = "python -m trainer.kinematic") -> argparse.Argument
     ev.add_argument("--model", default=SHIPPED, help="ONNX file to evaluate")
     ev.add_argument("--data", default=TrainConfig.data)
     ev.add_argument("--split", default=TrainConfig.split)
+    ev.add_argument("--set", nargs="+", default=["validation"], dest="sets",
+                    choices=("validation", "heldout_styles", "training"), metavar="SET",
+                    help="sets of the split to evaluate, each reported on its own: validation "
+                    "(default), heldout_styles (style split only), training")
+    ev.add_argument("--cmu", default=None, metavar="FOLDER", help="also evaluate the CMU clips "
+                    "in FOLDER and its subfolders (any rig the core maps; or a cache .npz) as "
+                    "the set 'cmu'")
+    ev.add_argument("--by-dataset", action="store_true", help="also report each set's "
+                    "Bandai-Namco datasets (dataset-1, dataset-2) on their own")
     ev.add_argument("--interval", type=float, default=1.0, help="seconds between keys")
     ev.add_argument("--out", default=DEFAULT_OUT, help="folder for metrics.json and the plot")
     ev.add_argument("--train-log", default=f"{DEFAULT_OUT}/train_log.json",
@@ -72,9 +82,9 @@ def build_parser(prog: str = "python -m trainer.kinematic") -> argparse.Argument
 
 
 def cmd_prepare(args) -> int:
-    from trainer.data import retarget_folder, save_cache
+    from trainer.data import retarget_folders, save_cache
 
-    clips = retarget_folder(args.source, args.rig)
+    clips = retarget_folders(args.source, args.rig)
     save_cache(clips, args.out)
     print(f"{args.out}: {len(clips)} clips, {clips.total_frames()} frames at 30 fps; "
           f"{len(clips.skipped)} skipped" + "".join(f"\n  {n}: {r}" for n, r in clips.skipped))
@@ -120,20 +130,57 @@ def cmd_export(args) -> int:
     return 0
 
 
+def _eval_sets(data: str, split: str, names, cmu: str | None, by_dataset: bool = False):
+    """(training clips, {set name: clips}) for ``evaluate``."""
+    from trainer.data import load_clips, load_cmu, split_set
+
+    from .train import split_clips
+
+    train, val, _ = split_clips(TrainConfig(data=data, split=split))
+    sets = {}
+    for name in names:
+        if name == "validation":
+            if val is None:
+                raise ValueError(f"the split leaves no validation clip in {data}")
+            sets[name] = val
+        elif name == "training":
+            sets[name] = train
+        else:
+            wanted = set(split_set(split, name))
+            every = load_clips(data)
+            chosen = [n for n in every.names if n in wanted]
+            if not chosen:
+                raise ValueError(f"no clip of the {name!r} set of {split} is in {data}")
+            sets[name] = every.select(chosen)
+    if by_dataset:  # each Bandai-Namco dataset of a set on its own too
+        for name, clips in list(sets.items()):
+            prefixes = sorted({n.split("_", 1)[0] for n in clips.names})
+            for pre in prefixes if len(prefixes) > 1 else ():
+                sets[f"{name}/{pre}"] = clips.select(
+                    [n for n in clips.names if n.split("_", 1)[0] == pre])
+    if cmu:
+        sets["cmu"] = load_cmu(cmu)
+    return train, sets
+
+
 def cmd_evaluate(args) -> int:
     from blender_addon.core.defaults import default_humanoid
 
     from .evaluate import run_evaluate
     from .report import write_outputs
 
-    train, val = _validation(args.data, args.split)
+    train, sets = _eval_sets(args.data, args.split, args.sets, args.cmu, args.by_dataset)
+    first = next(iter(sets))
     tl = Path(args.train_log) if args.train_log else None
-    res = run_evaluate(args.model, train, val, default_humanoid().skeleton, args.interval,
-                       train_log=tl if tl and tl.is_file() else None)
-    res |= {"data": args.data, "evaluate_command": args.command_line}
+    res = run_evaluate(args.model, train, sets[first], default_humanoid().skeleton,
+                       args.interval, train_log=tl if tl and tl.is_file() else None,
+                       set_name=first, more_sets={k: v for k, v in sets.items() if k != first})
+    res |= {"data": args.data, "split": args.split, "evaluate_command": args.command_line}
     write_outputs(res, args.out, args.results_md or None)
-    print(json.dumps({k: v for k, v in res.items() if k in ("evaluation", "speed", "acceptance")}
-                     | {"evaluation": {"methods": res["evaluation"]["methods"]}}, indent=1))
+    print(json.dumps({"speed": res["speed"], "acceptance": res["acceptance"],
+                      "sets": {k: {"clips": v["clips"], "gaps": v["gaps"],
+                                   "methods": v["methods"]} for k, v in res["sets"].items()},
+                      "gates_issue_13": res["gates_issue_13"]}, indent=1))
     return 0
 
 

@@ -66,17 +66,21 @@ def evaluate(model_path, val_clips, skeleton, pos_mean: np.ndarray, pos_std: np.
     planted = planted_heights_m(skeleton)
     gq = {m: [] for m in ("truth", *METHODS)}
     gp = {m: [] for m in gq}
-    feet = {m: {"skate": [], "pen": []} for m in gq}
+    feet = {m: {"skate": [], "pen": [], "jerk": [], "frames": []} for m in gq}
+    skipped = []
     err_by_tau = {m: [] for m in METHODS}
     for name, root, rot in zip(val_clips.names, val_clips.root_pos_m, val_clips.local_quat_wxyz):
         clip = CanonicalClip(root, rot, 30.0, skeleton, name)
         if clip.duration_s < 2 * interval_s:
+            skipped.append(name)
             continue
         dense, key_frames, _ = _dense(model, clip, interval_s)
         fk = {m: forward_kinematics(skeleton, *dense[m]) for m in dense}
         for m, (_, pos) in fk.items():
             feet[m]["skate"].append(metrics.foot_skate_mm(pos[:, CONTACT_IDX], planted))
             feet[m]["pen"].append(metrics.penetration_mm(pos[:, CONTACT_IDX], planted))
+            feet[m]["jerk"].append(metrics.jerk(pos))
+            feet[m]["frames"].append(max(len(pos) - 3, 0))
         t_grot, t_pos = fk["truth"]
         for a, b in zip(key_frames[:-1], key_frames[1:]):
             for m, (grot, pos) in fk.items():
@@ -91,7 +95,7 @@ def evaluate(model_path, val_clips, skeleton, pos_mean: np.ndarray, pos_std: np.
     q = {m: np.stack(v) for m, v in gq.items()}
     p = {m: np.stack(v) for m, v in gp.items()}
     res = {"interval_s": interval_s, "gap_frames": int(lengths.pop()) + 1, "gaps": n_gaps,
-           "clips": len(feet["truth"]["skate"]), "methods": {}}
+           "clips": len(feet["truth"]["skate"]), "too_short": skipped, "methods": {}}
     for m in ("truth", *METHODS):
         row = {}
         if m != "truth":
@@ -110,10 +114,28 @@ def evaluate(model_path, val_clips, skeleton, pos_mean: np.ndarray, pos_std: np.
                                                     for x in feet[m]["pen"]]))
         row["penetration_max_mm"] = float(np.max([x["penetration_max_mm"]
                                                   for x in feet[m]["pen"]]))
+        row["jerk_m_per_s3"] = float(np.average(feet[m]["jerk"], weights=np.maximum(
+            feet[m]["frames"], 1e-9)))
         res["methods"][m] = row
         log(f"{m}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()))
     res["mpjpe_cm_by_frame"] = {m: (v * 100).round(3).tolist() for m, v in err_by_tau.items()}
     return res
+
+
+def gates(ev: dict) -> dict:
+    """Issue 13's gates on one set's evaluation: the model's figure over slerp's (or the
+    mocap's), and whether the gate holds."""
+    m, s, t = ev["methods"]["model"], ev["methods"]["slerp"], ev["methods"]["truth"]
+    r = {"mpjpe_over_slerp": m["mpjpe_cm"] / s["mpjpe_cm"],
+         "skate_over_slerp": m["skate_mm_per_frame"] / max(s["skate_mm_per_frame"], 1e-9),
+         "skate_over_mocap": m["skate_mm_per_frame"] / max(t["skate_mm_per_frame"], 1e-9),
+         "L2P_over_slerp": m["L2P"] / s["L2P"], "L2Q_over_slerp": m["L2Q"] / s["L2Q"],
+         "jerk_over_mocap": m["jerk_m_per_s3"] / max(t["jerk_m_per_s3"], 1e-9)}
+    r["holds"] = {"mpjpe_le_0.85_slerp": r["mpjpe_over_slerp"] <= 0.85,
+                  "skate_le_slerp": r["skate_over_slerp"] <= 1.0,
+                  "L2P_L2Q_below_slerp": r["L2P_over_slerp"] < 1 and r["L2Q_over_slerp"] < 1,
+                  "jerk_le_1.5_mocap": r["jerk_over_mocap"] <= 1.5}
+    return r
 
 
 def runner_speed(model_path, clip: CanonicalClip, seconds: float = 10.0, repeats: int = 20
@@ -139,16 +161,25 @@ def runner_speed(model_path, clip: CanonicalClip, seconds: float = 10.0, repeats
 
 
 def run_evaluate(model_path, train_clips, val_clips, skeleton, interval_s: float = 1.0,
-                 train_log: str | Path | None = None, log=print) -> dict:
+                 train_log: str | Path | None = None, log=print, set_name: str = "validation",
+                 more_sets: dict | None = None) -> dict:
     """Everything ``metrics.json`` holds under "kinematic": the evaluation, the runner's speed on
     the longest validation clip (its first 10 s), the acceptance checks of issue 7, the L2P
-    normalisation and, given its log, the training figures."""
+    normalisation and, given its log, the training figures. ``val_clips`` is the set named
+    ``set_name``; ``more_sets`` ({name: clips}, e.g. the held-out styles and CMU) are evaluated
+    the same way (L2P normalised over the same training clips) and, with the first, reported
+    one by one under "sets"."""
     mean, std = position_stats(train_clips, skeleton, int(round(interval_s * 30)))
+    log(f"-- {set_name}: {len(val_clips)} clips")
     ev = evaluate(model_path, val_clips, skeleton, mean, std, interval_s, log=log)
+    sets = {set_name: ev}
+    for name, clips in (more_sets or {}).items():
+        log(f"-- {name}: {len(clips)} clips")
+        sets[name] = evaluate(model_path, clips, skeleton, mean, std, interval_s, log=log)
     longest = max(range(len(val_clips)), key=lambda i: len(val_clips.root_pos_m[i]))
     clip = CanonicalClip(val_clips.root_pos_m[longest], val_clips.local_quat_wxyz[longest], 30.0,
                          skeleton, val_clips.names[longest])
-    res = {"model": str(model_path), "evaluation": ev,
+    res = {"model": str(model_path), "evaluation": ev, "set": set_name, "sets": sets,
            "speed": runner_speed(model_path, clip, min(10.0, clip.duration_s)),
            "l2p_normalisation": {"mean": mean.round(5).tolist(), "std": std.round(5).tolist()}}
     m = ev["methods"]
@@ -157,6 +188,7 @@ def run_evaluate(model_path, train_clips, val_clips, skeleton, interval_s: float
                          "skate_below_slerp": m["model"]["skate_mm_per_frame"]
                          < m["slerp"]["skate_mm_per_frame"],
                          "runner_10s_under_0.2s": res["speed"]["model_time_s_median"] < 0.2}
+    res["gates_issue_13"] = {name: gates(e) for name, e in sets.items()}
     if train_log is not None:
         tl = json.loads(Path(train_log).read_text())
         res["training"] = {k: tl[k] for k in ("wall_time_s", "threads", "steps", "train_clips",
