@@ -19,6 +19,9 @@ class ModelConfig:
     both keys by construction)."""
     contact_modes: int = 6
     """Cosine modes cos(k·pi·tau), k = 0..contact_modes-1, for the foot-contact logits."""
+    dropout: float = 0.0
+    """Dropout after each hidden layer in training (0: none, and the shipped model's layer
+    layout); off in the exported graph."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,23 @@ class TrainConfig:
     """Share of context keys dropped (as at a clip's ends) even where the clip has them."""
     mirror_share: float = 0.5
     """Share of gaps mirrored left-right (the default skeleton is symmetric, so exactly)."""
+    speed_range: float = 0.0
+    """Playback-speed augmentation: the training clips are also played at speeds spread over
+    1 ± ``speed_range`` (0.2: ±20 %), ``speed_copies`` copies besides the original. A random
+    root heading needs no augmentation: the features and the loss are in the gap's facing
+    frame, so a motion turned about the vertical gives the same window exactly."""
+    feat_std_floor: float = 1e-2
+    """Smallest feature standard deviation the normaliser divides by. The shipped model's
+    1e-2 turns a rotation component the training data barely moves (an elbow's twist) into
+    inputs 30-150 standard deviations out on another rig (the CMU clips); 0.1 bounds that."""
+    feature_noise: float = 0.0
+    """Gaussian noise added to the key features in training, in units of each feature's
+    standard deviation (after the floor); 0: none."""
+    source_weight: str = ""
+    """Draw weights by clip-name prefix, e.g. "dataset-1=2" (dataset 1's clips drawn twice as
+    often per frame as the rest); empty: by frames only."""
+    speed_copies: int = 0
+    """Number of re-timed copies (speeds ``linspace(1 - r, 1 + r, copies + 1)`` without 1)."""
     w_pos: float = 2.0
     """Weight of the L1 loss on global joint positions (m), through forward kinematics."""
     w_rot: float = 1.0
@@ -73,6 +93,9 @@ class TrainConfig:
     """Steps between validation losses in the log."""
     checkpoint_every: int = 250
     """Steps between resumable checkpoints (``OUT/last.pt``); 0: none."""
+    keep_best: bool = False
+    """Early stopping on the validation set: also write ``OUT/best.pt`` (model entries) at each
+    validation pass whose position loss is the lowest so far; the log names its step."""
 
 
 def from_overrides(cls, values: dict):

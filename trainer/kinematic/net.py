@@ -33,6 +33,8 @@ class KinematicNet(nn.Module):
         layers, width = [], FEATURE_DIM
         for _ in range(cfg.layers):
             layers += [nn.Linear(width, cfg.hidden), nn.SiLU()]
+            if cfg.dropout > 0:  # only then: the shipped layout's parameter names stay
+                layers.append(nn.Dropout(cfg.dropout))
             width = cfg.hidden
         self.body = nn.Sequential(*layers)
         self.head = nn.Linear(width, cfg.modes * CHANNELS + cfg.contact_modes * len(CONTACT_JOINTS))

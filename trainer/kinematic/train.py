@@ -27,17 +27,51 @@ from .windows import CONTACT_IDX, Batch, WindowSampler
 
 def split_clips(cfg: TrainConfig):
     """(training clips, validation clips, the split) from ``cfg.data`` and ``cfg.split``."""
-    from trainer.data import load_clips, make_split, read_split
+    from trainer.data import held_out_names, load_clips, make_split, read_split
 
     clips = load_clips(cfg.data)
     split = read_split(cfg.split) if cfg.split and Path(cfg.split).is_file() \
         else make_split(clips.names)
-    held_out = set(split["validation"])
+    held_out = held_out_names(split)  # a style split also holds out its styles and CMU
     train = [n for n in clips.names if n not in held_out]
-    val = [n for n in clips.names if n in held_out]
+    val = [n for n in clips.names if n in set(split["validation"])]
     if not train:
         raise ValueError("no training clip left after the split's validation clips")
     return clips.select(train), (clips.select(val) if val else None), split
+
+
+def speed_copies(clips, speed_range: float, copies: int):
+    """``clips`` plus ``copies`` re-timed copies of each, played at speeds spread over
+    1 ± ``speed_range`` (resampled back to 30 fps with the core's interpolation: root linear,
+    rotations slerped); copies too short for a gap of 2 frames are left out."""
+    if copies <= 0 or speed_range <= 0:
+        return clips
+    from blender_addon.core.clip import CanonicalClip
+    from trainer.data import ClipSet
+
+    speeds = [float(v) for v in np.linspace(1 - speed_range, 1 + speed_range, copies + 1)
+              if abs(v - 1.0) > 1e-9][:copies]
+    skeleton = default_humanoid().skeleton
+    names, roots, rots = list(clips.names), list(clips.root_pos_m), list(clips.local_quat_wxyz)
+    for v in speeds:
+        for n, r, q in zip(clips.names, clips.root_pos_m, clips.local_quat_wxyz):
+            c = CanonicalClip(r, q, 30.0 * v, skeleton, n).resampled(30.0)
+            if c.num_frames >= 3:
+                names.append(f"{n}@x{v:.2f}")
+                roots.append(c.root_pos_m)
+                rots.append(c.local_quat_wxyz)
+    return ClipSet(tuple(names), tuple(roots), tuple(rots), clips.skipped)
+
+
+def parse_weights(text: str) -> dict[str, float]:
+    """ "dataset-1=2,dataset-2=1" -> {"dataset-1": 2.0, "dataset-2": 1.0}."""
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"source_weight {text!r}: give PREFIX=WEIGHT[,PREFIX=WEIGHT]")
+        out[key] = float(value)
+    return out
 
 
 def to_torch(batch: Batch) -> dict[str, torch.Tensor]:
@@ -79,7 +113,7 @@ def feature_stats(sampler: WindowSampler, cfg: TrainConfig, rng: np.random.Gener
                                        cfg.drop_context_share)
         feats.append(sampler.batch(clip, k0, gap, space).features)
     f = torch.from_numpy(np.concatenate(feats)).double()
-    return f.mean(0).float(), f.std(0).clamp(min=1e-2).float()
+    return f.mean(0).float(), f.std(0).clamp(min=cfg.feat_std_floor).float()
 
 
 def validation_batches(clips, skeleton, gap: int, limit: int = 1024) -> list[Batch]:
@@ -157,7 +191,8 @@ def run_train(cfg: TrainConfig, model_cfg: ModelConfig, log=print, clips=None,
     t0 = time.perf_counter()
     train, val, split = split_clips(cfg) if clips is None else (*clips, None)
     skeleton = default_humanoid().skeleton
-    sampler = WindowSampler(train, skeleton)
+    sampler = WindowSampler(speed_copies(train, cfg.speed_range, cfg.speed_copies), skeleton,
+                            parse_weights(cfg.source_weight))
     mean, std = feature_stats(sampler, cfg, rng)
     net = KinematicNet(model_cfg, mean, std)
     offsets = torch.from_numpy(skeleton.offsets_m).float()
@@ -172,6 +207,7 @@ def run_train(cfg: TrainConfig, model_cfg: ModelConfig, log=print, clips=None,
     if resume is not None:
         done, prog = load_state(resume, net, opt, sched, rng)
     history, window, wall_before = prog["history"], prog["window"], prog["wall_s"]
+    best = prog.get("best")  # {"step", "val_pos"} of OUT/best.pt (keep_best)
     commands = prog["commands"] + ([command] if command else [])
     log(f"{len(train)} training clips ({sampler.lengths.sum()} frames), "
         f"{len(val) if val is not None else 0} validation clips; "
@@ -185,6 +221,9 @@ def run_train(cfg: TrainConfig, model_cfg: ModelConfig, log=print, clips=None,
             rng.integers(cfg.gap_frames[0], cfg.gap_frames[1] + 1))
         b = to_torch(sampler.sample(rng, cfg.batch, gap, cfg.gap_frames, cfg.same_spacing_share,
                                     cfg.drop_context_share, cfg.mirror_share))
+        if cfg.feature_noise > 0:
+            b["features"] = b["features"] + cfg.feature_noise * net.feat_std * torch.randn_like(
+                b["features"])
         loss = losses(net, b, offsets, planted, cfg)
         opt.zero_grad(set_to_none=True)
         loss["total"].backward()
@@ -197,18 +236,26 @@ def run_train(cfg: TrainConfig, model_cfg: ModelConfig, log=print, clips=None,
                    "train": {k: float(np.mean([w[k] for w in window])) for k in window[0]}}
             window = []
             if vbatches:
+                net.eval()
                 row["val"] = mean_losses(net, vbatches, offsets, planted, cfg)
+                net.train()
+                if cfg.keep_best and (best is None or row["val"]["pos"] < best["val_pos"]):
+                    best = {"step": step, "val_pos": row["val"]["pos"]}
+                    torch.save(_model_entries(net, cfg, model_cfg, skeleton) | {"step": step},
+                               out / "best.pt")
+                    row["best"] = True
             history.append(row)
             log(json.dumps(row))
         if cfg.checkpoint_every and (step % cfg.checkpoint_every == 0 or step == cfg.steps):
             save_state(out / "last.pt", step, net, opt, sched, rng,
                        {"history": history, "window": window, "wall_s": wall(),
-                        "commands": commands}, cfg, model_cfg, skeleton)
+                        "commands": commands, "best": best}, cfg, model_cfg, skeleton)
     total = wall()
     torch.save(_model_entries(net, cfg, model_cfg, skeleton), out / "model.pt")
     result = {"wall_time_s": round(total, 1), "threads": cfg.threads, "steps": cfg.steps,
               "resumed_at_step": done or None, "commands": commands,
               "train_clips": len(train), "validation_clips": len(val) if val is not None else 0,
+              "best": best,
               "split_rule": (split or {}).get("rule", "given clips"), "history": history,
               "train_cfg": asdict(cfg), "model_cfg": asdict(model_cfg)}
     (out / "train_log.json").write_text(json.dumps(result, indent=1))

@@ -74,9 +74,13 @@ def to_facing(yaw: np.ndarray, origin: np.ndarray, root: np.ndarray, rot: np.nda
 class WindowSampler:
     """Random gaps from clips on one skeleton at 30 fps (a ``trainer.data.ClipSet``)."""
 
-    def __init__(self, clips, skeleton: Skeleton):
+    def __init__(self, clips, skeleton: Skeleton, weights: dict[str, float] | None = None):
+        """``weights``: draw weight per clip-name prefix (``name.split("_")[0]``, e.g.
+        "dataset-1"), 1 for the others; draws are by frames times that weight."""
         self.skeleton = skeleton
         self.lengths = np.array([len(r) for r in clips.root_pos_m])
+        self.weights = np.array([(weights or {}).get(n.split("_", 1)[0], 1.0)
+                                 for n in clips.names], dtype=np.float64)
         self.starts = np.concatenate([[0], np.cumsum(self.lengths)[:-1]])
         self.root = np.concatenate(clips.root_pos_m)
         self.rot = np.concatenate(clips.local_quat_wxyz)
@@ -91,7 +95,8 @@ class WindowSampler:
         room = np.maximum(self.lengths - gap, 0)
         if room.sum() == 0:
             raise ValueError(f"no clip is longer than a {gap}-frame gap")
-        clip = rng.choice(len(room), size=batch, p=room / room.sum())
+        w = room * self.weights
+        clip = rng.choice(len(room), size=batch, p=w / w.sum())
         k0 = np.floor(rng.random(batch) * room[clip]).astype(int)
         space = np.where(rng.random((batch, 2)) < same_spacing_share, gap,
                          rng.integers(spacing[0], spacing[1] + 1, size=(batch, 2)))
