@@ -12,8 +12,8 @@ from fixture_paths import DATA
 
 from trainer.cli import main
 from trainer.data import (
-    HELDOUT_STYLES,
     BANDAI_NAME,
+    HELDOUT_STYLES,
     held_out_names,
     load_clips,
     make_style_split,
@@ -125,3 +125,11 @@ def test_physics_evaluate_takes_the_set_and_reports_the_cmu_clips_separately(tmp
     assert "elderly" in m["policy"]["per_clip"][0]["clip"]
     assert m["cmu"]["policy"]["aggregate"]["clips"] == 1
     assert m["cmu"]["policy"]["per_clip"][0]["clip"] == "131_01"  # the one >= 3 s
+
+
+def test_a_model_trained_on_dataset_1_too_says_so_in_its_licence_note():
+    from trainer.kinematic.export import LICENCE_NOTE, licence_note
+
+    assert licence_note(["dataset-2_walk_normal_001"]) == LICENCE_NOTE
+    assert "Datasets 1 and 2" in licence_note(["dataset-2_walk_normal_001",
+                                               "dataset-1_bow_normal_001"])

@@ -114,14 +114,16 @@ def _validation(data: str, split: str, required: bool = True):
 def cmd_export(args) -> int:
     from blender_addon.core.defaults import default_humanoid
 
-    from .export import run_export, write_licence_note
+    from .export import licence_note, run_export, write_licence_note
     from .train import validation_batches
 
     train, val = _validation(args.data, args.split, required=False)
     b = validation_batches(val or train, default_humanoid().skeleton, 30, limit=256)[0]
-    res = run_export(args.checkpoint, args.out, (b.features, b.tau))
-    if Path(args.out).resolve() == Path(SHIPPED).resolve():
-        res["licence_note"] = str(write_licence_note(args.out))
+    note = licence_note(train.names)
+    res = run_export(args.checkpoint, args.out, (b.features, b.tau), note)
+    out = Path(args.out).resolve()
+    if out == Path(SHIPPED).resolve() or out.parent.name == "candidates":
+        res["licence_note"] = str(write_licence_note(args.out, note))
     print(json.dumps(res, indent=1))
     if res["parity_max_abs"] > 1e-4:
         print(f"error: ONNX and torch differ by {res['parity_max_abs']:.2e} (> 1e-4)",

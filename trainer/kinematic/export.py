@@ -29,9 +29,18 @@ from .train import load_checkpoint
 
 LICENCE_NOTE = ("Trained on the Bandai-Namco Research Motion Dataset 2 (© 2022 Bandai Namco "
                 "Research Inc.), CC BY-NC 4.0: non-commercial use only, with attribution.")
+LICENCE_NOTE_DS12 = ("Trained on the Bandai-Namco Research Motion Datasets 1 and 2 (© 2022 "
+                     "Bandai Namco Research Inc.), CC BY-NC 4.0: non-commercial use only, with "
+                     "attribution.")
 
 
-def spec_for(ckpt: dict) -> KinematicSpec:
+def licence_note(train_names=()) -> str:
+    """The licence note for a model trained on clips of these names (dataset 1 too, or not)."""
+    return LICENCE_NOTE_DS12 if any(n.startswith("dataset-1_") for n in train_names) \
+        else LICENCE_NOTE
+
+
+def spec_for(ckpt: dict, note: str = LICENCE_NOTE) -> KinematicSpec:
     sk = Skeleton(np.array(ckpt["skeleton_offsets_m"]), np.array(ckpt["skeleton_end_offsets_m"]),
                   float(ckpt["foot_pitch_rad"]))
     lo, hi = ckpt["train_cfg"]["gap_frames"]
@@ -39,10 +48,11 @@ def spec_for(ckpt: dict) -> KinematicSpec:
     return KinematicSpec.for_skeleton(
         sk, key_interval_s=(lo / 30.0, hi / 30.0), fps=30.0,
         notes=(f"MLP {mc['layers']}x{mc['hidden']}, {mc['modes']} sine modes; residual over "
-               f"slerp. {LICENCE_NOTE}"))
+               f"slerp. {note}"))
 
 
-def export_net(net: KinematicNet, spec: KinematicSpec, path: str | Path) -> Path:
+def export_net(net: KinematicNet, spec: KinematicSpec, path: str | Path,
+               note: str = LICENCE_NOTE) -> Path:
     """Write ``net`` as ONNX (opset 18, torch.export-based exporter) at ``path`` with
     ``spec`` in its metadata."""
     path = Path(path)
@@ -59,7 +69,7 @@ def export_net(net: KinematicNet, spec: KinematicSpec, path: str | Path) -> Path
                                                     "tau": {0: gaps, 1: frames}})
     model = program.model_proto
     onnx.helper.set_model_props(model, {KINEMATIC_METADATA_KEY: spec.to_json(),
-                                        "licence": LICENCE_NOTE})
+                                        "licence": note})
     model.producer_name = "physics-inbetween trainer.kinematic"
     onnx.checker.check_model(model, full_check=True)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -78,11 +88,12 @@ def parity(net: KinematicNet, path: str | Path, features: np.ndarray, tau: np.nd
     return max(float(np.max(np.abs(g - w.double().numpy()))) for g, w in zip(got, want))
 
 
-def run_export(checkpoint: str | Path, out: str | Path, parity_inputs=None) -> dict:
+def run_export(checkpoint: str | Path, out: str | Path, parity_inputs=None,
+               note: str = LICENCE_NOTE) -> dict:
     """Export ``checkpoint`` to ``out`` and check parity on ``parity_inputs`` (features
     [G, F], tau [G, N]); returns the figures."""
     net, ckpt = load_checkpoint(checkpoint)
-    path = export_net(net, spec_for(ckpt), out)
+    path = export_net(net, spec_for(ckpt, note), out, note)
     result = {"path": str(path), "bytes": path.stat().st_size}
     if parity_inputs is not None:
         result["parity_max_abs"] = parity(net, path, *parity_inputs)
@@ -90,13 +101,13 @@ def run_export(checkpoint: str | Path, out: str | Path, parity_inputs=None) -> d
     return result
 
 
-def write_licence_note(model_path: str | Path) -> Path:
-    """The licence note beside a shipped model file."""
+def write_licence_note(model_path: str | Path, text: str = LICENCE_NOTE) -> Path:
+    """The licence note beside a shipped (or candidate) model file."""
     model_path = Path(model_path)
     note = model_path.with_name(model_path.stem + ".LICENSE.md")
     note.write_text(
         f"# {model_path.name}: licence of the trained weights\n\n"
-        f"{LICENCE_NOTE}\n\n"
+        f"{text}\n\n"
         "The weights are a work derived from that dataset "
         "(<https://github.com/BandaiNamcoResearchInc/Bandai-Namco-Research-Motiondataset>), "
         "so the model file is distributed under the same terms: Creative Commons "
