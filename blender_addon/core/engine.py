@@ -2,7 +2,10 @@
 
 Deterministic for given inputs and seed. ``run_inbetween`` is a generator of progress
 fractions (so a UI can show progress and stop it); ``inbetween`` drains it. A cancel or a
-blow-up raises before anything is returned, so callers never write partial results.
+blow-up raises before anything is returned, so callers never write partial results. Two ways
+to drive the body, one report: a controller that acts at every control step (the key tracker,
+a policy) is stepped in ``BatchSim``; the sampling planner (``core.planner``) plans the whole
+clip and its committed states are replayed through the same fall and contact checks.
 No bpy or torch here.
 """
 
@@ -74,6 +77,32 @@ class InbetweenResult:
     sim_clip: CanonicalClip  # at the control rate, on the humanoid's skeleton
 
 
+@dataclass
+class _Run:
+    """What both ways of driving the body share."""
+
+    sim: BatchSim
+    sim_keys: Keyframes  # the keys on the humanoid, times from 0
+    motion: Keyframes  # what the PD base (and the assist) follow
+    obs_keys: Keyframes  # what a policy observes
+    pushes: list[Push]
+    steps: int
+    base_ctrl: np.ndarray  # [steps, nu] PD targets at every step's end, with the lead
+    min_hips_m: float
+    min_head_m: float
+
+
+@dataclass
+class _Motion:
+    """The simulated states and what was seen while making them."""
+
+    qpos: np.ndarray  # [steps + 1, nq]
+    fall_times_s: list[float]
+    max_penetration_m: float
+    assist_bw: np.ndarray  # [steps]
+    extra: dict = field(default_factory=dict)
+
+
 def _on_humanoid(keys: Keyframes, humanoid: HumanoidModel, t0: float) -> Keyframes:
     """Keys on the humanoid's skeleton (root scaled by leg length), times from ``t0``."""
     clip = CanonicalClip(keys.root_pos_m, keys.local_quat_wxyz, 1.0, keys.skeleton)
@@ -89,112 +118,197 @@ def _start_state(sim: BatchSim, keys: Keyframes) -> tuple[np.ndarray, np.ndarray
     return qpos[0], qvel[0]
 
 
+def _set_up(keys: Keyframes, controller, humanoid: HumanoidModel, reference: Keyframes | None,
+            schedule: list[Push], min_hips_fraction: float) -> _Run:
+    sim_keys = _on_humanoid(keys, humanoid, keys.times_s[0])
+    observed = getattr(controller, "observation", None)
+    if reference is None and observed == "tracking":
+        reference = slerp_reference(keys)
+    motion = sim_keys if reference is None or observed == "keys" else _on_humanoid(
+        reference, humanoid, keys.times_s[0])
+    obs_keys = motion if observed == "tracking" else sim_keys
+    sim = BatchSim(humanoid, 1, control_hz=CONTROL_HZ, threads=1)
+    for p in schedule:
+        if p.body not in sim.body_id:
+            sim.close()
+            raise ValueError(f"push on unknown body {p.body!r}; bodies: {', '.join(sim.body_id)}")
+    steps = int(round(sim_keys.duration_s * CONTROL_HZ))
+    # PD targets at every step's end, t + 1/30, led (if the controller asks) by the motion's
+    # velocity: one grid from 0 to one step past the last holds "before", "at" and "after"
+    grid = sim.actuators.ctrl_from_pose(motion.interpolate(np.arange(steps + 2) / CONTROL_HZ)[1])
+    base = lead_targets(grid[1:-1], grid[:-2], grid[2:], 1.0 / CONTROL_HZ,
+                        float(getattr(controller, "velocity_lead_s", 0.0)))
+    rest_hips = humanoid.skeleton.offsets_m[0, 2]
+    return _Run(sim, sim_keys, motion, obs_keys, schedule, steps, base,
+                min_hips_fraction * rest_hips, 0.5 * rest_hips)
+
+
 def run_inbetween(keys: Keyframes, controller: Controller | None = None,
                   humanoid: HumanoidModel | None = None, pushes: list[Push] | None = None,
                   random_push_seed: int | None = None, seed: int = 0, out_fps: float = 30.0,
                   min_hips_fraction: float = 0.45, assist: float = 0.0,
                   key_frames: np.ndarray | None = None, reference: Keyframes | None = None
                   ) -> Iterator[float | InbetweenResult]:
-    """Yield progress in [0, 1] after each control step, then the result.
+    """Yield progress in [0, 1] after each control step (planner: each segment), then the
+    result.
 
-    ``assist`` in [0, 1]: the pelvis assist (0: fully physical, identical to no assist).
-    ``key_frames``: the user's frame number of each key, for the feasibility suggestions.
-    ``reference``: a dense motion through the keys (``core.reference``) that a tracking
-    controller follows: the key tracker's PD targets and the assist's target, and a tracking
-    policy's observation. A tracking policy without one gets the keys' slerp (the paper's
-    baseline); a keys-only policy always sees the keys. Reports are always against the keys."""
+    ``controller``: the key tracker (default), a policy, or a ``SamplingPlanner``.
+    ``assist`` in [0, 1]: the pelvis assist (0: fully physical, identical to no assist; the
+    planner is always fully physical). ``key_frames``: the user's frame number of each key, for
+    the feasibility suggestions. ``reference``: a dense motion through the keys
+    (``core.reference``) that a tracking controller follows: the key tracker's and the
+    planner's PD targets and cost, the assist's target, a tracking policy's observation. A
+    tracking policy without one gets the keys' slerp (the paper's baseline); a keys-only policy
+    always sees the keys. Reports are always against the keys. ``seed`` draws the planner's
+    samples and, combined with ``random_push_seed``, the random pushes."""
     if not (np.isfinite(assist) and 0.0 <= assist <= 1.0):
         raise ValueError(f"assist must be between 0 and 1, got {assist}")
     t_start = time.perf_counter()
     controller = controller or KeyTracker()
+    planned = hasattr(controller, "plan")
+    if planned and assist > 0.0:
+        raise ValueError("the planner is fully physical: the assist applies to the policy and "
+                         "the key tracker only; set the assist to 0")
     humanoid = humanoid or build_humanoid(keys.skeleton)
-    sim_keys = _on_humanoid(keys, humanoid, keys.times_s[0])
-    observed = getattr(controller, "observation", None)
-    if reference is None and observed == "tracking":
-        reference = slerp_reference(keys)
-    # what the PD base and the assist follow; what the policy observes
-    motion = sim_keys if reference is None or observed == "keys" else _on_humanoid(
-        reference, humanoid, keys.times_s[0])
-    obs_keys = motion if observed == "tracking" else sim_keys
+    duration = float(keys.times_s[-1] - keys.times_s[0])
     schedule = list(pushes or [])
     if random_push_seed is not None:
-        schedule += random_pushes(random_push_seed + seed, sim_keys.duration_s)
-    sim = BatchSim(humanoid, 1, control_hz=CONTROL_HZ, threads=1)
+        push_seed = np.random.SeedSequence([random_push_seed, seed]).generate_state(1)[0]
+        schedule += random_pushes(int(push_seed), duration)
+    run = _set_up(keys, controller, humanoid, reference, schedule, min_hips_fraction)
     try:
-        sim.pushes[0] = schedule
-        for p in schedule:
-            if p.body not in sim.body_id:
-                raise ValueError(f"push on unknown body {p.body!r}; bodies: "
-                                 f"{', '.join(sim.body_id)}")
-        qpos0, qvel0 = _start_state(sim, motion)
-        sim.reset(0, qpos0, qvel0)
-        steps = int(round(sim_keys.duration_s * CONTROL_HZ))
-        qpos_log = np.empty((steps + 1, sim.model.nq))
-        qpos_log[0] = sim.datas[0].qpos
-        rest_hips = humanoid.skeleton.offsets_m[0, 2]
-        falls: list[float] = []
-        max_pen = 0.0
-        mass = sim.mass_kg
-        assist_bw = np.zeros(steps)
-        if assist > 0.0:
-            t_now = np.arange(steps) / CONTROL_HZ
-            ref_root, ref_rot = motion.interpolate(t_now)
-            ref_root_next, _ = motion.interpolate(t_now + 1.0 / CONTROL_HZ)
-            ref_vel = (ref_root_next - ref_root) * CONTROL_HZ
-        # PD targets at every step's end, t + 1/30, led (if the controller asks) by the motion's
-        # velocity: one grid from 0 to one step past the last holds "before", "at" and "after"
-        grid_ctrl = sim.actuators.ctrl_from_pose(
-            motion.interpolate(np.arange(steps + 2) / CONTROL_HZ)[1])
-        base_ctrl_all = lead_targets(grid_ctrl[1:-1], grid_ctrl[:-2], grid_ctrl[2:],
-                                     1.0 / CONTROL_HZ,
-                                     float(getattr(controller, "velocity_lead_s", 0.0)))
-        # the key window at each step's start time; the nudge keeps a step that falls on a key
-        # in that key's window despite rounding (t_next - 1/30 can land 1 ulp before it)
-        cur_all, nxt_all, tta_all = obs_keys.window(np.arange(steps) / CONTROL_HZ + 1e-9)
-        needs_obs = observed is not None
-        obs = np.zeros((1, 0), dtype=np.float32)
-        for s in range(steps):
-            base_ctrl = base_ctrl_all[s:s + 1]
-            if needs_obs:
-                feats = features_from_datas(sim.model, sim.datas, sim.layout, sim.body_ids)
-                cur, nxt = cur_all[s:s + 1], nxt_all[s:s + 1]
-                obs = build_observation(feats, obs_keys.root_pos_m[cur],
-                                        obs_keys.local_quat_wxyz[cur], obs_keys.root_pos_m[nxt],
-                                        obs_keys.local_quat_wxyz[nxt], tta_all[s:s + 1])
-            if assist > 0.0:
-                sim.set_assist(np.array([0]), np.array([assist]), ref_root[s:s + 1],
-                               ref_rot[s:s + 1, 0], ref_vel[s:s + 1])
-            sim.step(controller.act(obs, base_ctrl))
-            assist_bw[s] = sim.assist_force_n[0] / (mass * 9.81)
-            d = sim.datas[0]
-            if d.ncon:
-                max_pen = max(max_pen, float(-np.min(d.contact.dist[:d.ncon])))
-            fallen = bool(sim.fallen(min_hips_fraction * rest_hips, 0.5 * rest_hips)[0])
-            if fallen and not falls:
-                falls.append(round((s + 1) / CONTROL_HZ, 4))
-            qpos_log[s + 1] = d.qpos
-            yield (s + 1) / steps
+        drive = _planned(run, controller, seed) if planned else _stepped(run, controller, assist)
+        motion = yield from drive
     finally:
-        sim.close()
-    root, rot = qpos_to_pose(sim.layout, qpos_log)
+        run.sim.close()
+    yield _result(keys, run, motion, controller.name, seed, assist, key_frames, out_fps,
+                  time.perf_counter() - t_start)
+
+
+def _stepped(run: _Run, controller, assist: float) -> Iterator[float]:
+    """Step a controller that acts at every control step; returns a ``_Motion``."""
+    sim, steps = run.sim, run.steps
+    qpos0, qvel0 = _start_state(sim, run.motion)
+    sim.reset(0, qpos0, qvel0)
+    sim.pushes[0] = run.pushes
+    qpos_log = np.empty((steps + 1, sim.model.nq))
+    qpos_log[0] = sim.datas[0].qpos
+    falls: list[float] = []
+    max_pen = 0.0
+    assist_bw = np.zeros(steps)
+    t_now = np.arange(steps) / CONTROL_HZ
+    if assist > 0.0:
+        ref_root, ref_rot = run.motion.interpolate(t_now)
+        ref_vel = (run.motion.interpolate(t_now + 1.0 / CONTROL_HZ)[0] - ref_root) * CONTROL_HZ
+    # the key window at each step's start time; the nudge keeps a step that falls on a key
+    # in that key's window despite rounding (t_next - 1/30 can land 1 ulp before it)
+    obs_keys = run.obs_keys
+    cur_all, nxt_all, tta_all = obs_keys.window(t_now + 1e-9)
+    obs = np.zeros((1, 0), dtype=np.float32)
+    for s in range(steps):
+        if controller.observation is not None:
+            feats = features_from_datas(sim.model, sim.datas, sim.layout, sim.body_ids)
+            cur, nxt = cur_all[s:s + 1], nxt_all[s:s + 1]
+            obs = build_observation(feats, obs_keys.root_pos_m[cur],
+                                    obs_keys.local_quat_wxyz[cur], obs_keys.root_pos_m[nxt],
+                                    obs_keys.local_quat_wxyz[nxt], tta_all[s:s + 1])
+        if assist > 0.0:
+            sim.set_assist(np.array([0]), np.array([assist]), ref_root[s:s + 1],
+                           ref_rot[s:s + 1, 0], ref_vel[s:s + 1])
+        sim.step(controller.act(obs, run.base_ctrl[s:s + 1]))
+        assist_bw[s] = sim.assist_force_n[0] / (sim.mass_kg * 9.81)
+        max_pen = max(max_pen, _penetration(sim.datas[0]))
+        if not falls and sim.fallen(run.min_hips_m, run.min_head_m)[0]:
+            falls.append(round((s + 1) / CONTROL_HZ, 4))
+        qpos_log[s + 1] = sim.datas[0].qpos
+        yield (s + 1) / steps
+    return _Motion(qpos_log, falls, max_pen, assist_bw)
+
+
+def _penetration(d) -> float:
+    return float(-np.min(d.contact.dist[:d.ncon])) if d.ncon else 0.0
+
+
+def _push_forces(run: _Run) -> np.ndarray | None:
+    """[steps × substeps, nbody × 6] world forces of the pushes, held at control-step
+    resolution as ``BatchSim`` holds them; None without pushes."""
+    if not run.pushes:
+        return None
+    sim = run.sim
+    sub = sim.substeps
+    out = np.zeros((run.steps * sub, sim.model.nbody, 6))
+    for s in range(run.steps):
+        for p in run.pushes:
+            if p.active(s / CONTROL_HZ + 1e-9):
+                out[s * sub:(s + 1) * sub, sim.body_id[p.body], :3] += p.force_n()
+    return out.reshape(len(out), -1)
+
+
+def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
+    """Plan the clip with the sampling planner, then replay its states through the same fall
+    and contact checks as a stepped run; returns a ``_Motion``."""
+    sim, steps = run.sim, run.steps
+    qpos0, qvel0 = _start_state(sim, run.motion)
+    times = np.arange(steps + 1) / CONTROL_HZ
+    root, rot = run.motion.interpolate(times)
+    ref_qpos, ref_qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
+    key_steps = np.round(run.sim_keys.times_s[1:] * CONTROL_HZ).astype(int) - 1
+    plan = None
+    for item in planner.plan(qpos0, qvel0, run.base_ctrl, ref_qpos[1:], ref_qvel[1:],
+                             key_steps[(key_steps >= 0) & (key_steps < steps)],
+                             _push_forces(run), seed):
+        if isinstance(item, float):
+            yield item
+        else:
+            plan = item
+    if not np.all(np.isfinite(plan.qpos)):
+        from .sim import SimulationBlowUp
+
+        raise SimulationBlowUp("the planner's simulation blew up; nothing was written")
+    import mujoco
+
+    d = sim.datas[0]
+    falls: list[float] = []
+    max_pen = 0.0
+    for s in range(1, steps + 1):
+        d.qpos[:] = plan.qpos[s]
+        d.qvel[:] = plan.qvel[s]
+        mujoco.mj_forward(sim.model, d)
+        max_pen = max(max_pen, _penetration(d))
+        if not falls and sim.fallen(run.min_hips_m, run.min_head_m)[0]:
+            falls.append(round(s / CONTROL_HZ, 4))
+    st = plan.stats
+    extra = {"planner": {"samples_per_segment": planner.config.samples,
+                         "kept_states": planner.config.kept_states(),
+                         "samples": st.samples, "segments": st.segments,
+                         "backtracks": st.backtracks, "redone_segments": st.redone_segments,
+                         "physics_steps": st.physics_steps}}
+    return _Motion(plan.qpos, falls, max_pen, np.zeros(steps), extra)
+
+
+def _result(keys: Keyframes, run: _Run, motion: _Motion, name: str, seed: int, assist: float,
+            key_frames: np.ndarray | None, out_fps: float, wall_s: float) -> InbetweenResult:
+    humanoid = run.sim.humanoid
+    root, rot = qpos_to_pose(run.sim.layout, motion.qpos)
     sim_clip = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "simulated")
-    report = _report(sim_keys, sim_clip, controller.name, seed, falls, schedule,
-                     time.perf_counter() - t_start, steps, max_pen)
+    report = _report(run.sim_keys, sim_clip, name, seed, motion.fall_times_s, run.pushes,
+                     wall_s, run.steps, motion.max_penetration_m)
     frames = key_frames if key_frames is not None else np.round(keys.times_s * out_fps)
-    intervals = feasibility(np.asarray(frames), sim_keys.times_s, sim_keys.root_pos_m,
+    bw = motion.assist_bw
+    intervals = feasibility(np.asarray(frames), run.sim_keys.times_s, run.sim_keys.root_pos_m,
                             np.array([k.mpjpe_m for k in report.keys]),
-                            np.array([k.root_error_m for k in report.keys]), assist_bw,
+                            np.array([k.root_error_m for k in report.keys]), bw,
                             CONTROL_HZ, humanoid.skeleton.offsets_m[0, 2])
     report.extra.update({
         "assist": assist,
-        "assist_mean_bw": float(assist_bw.mean()) if steps else 0.0,
-        "assist_peak_bw": float(assist_bw.max()) if steps else 0.0,
+        "assist_mean_bw": float(bw.mean()) if run.steps else 0.0,
+        "assist_peak_bw": float(bw.max()) if run.steps else 0.0,
         "feasibility": [vars(i) for i in intervals],
         "infeasible_key_frames": [i.end_frame for i in intervals if i.suggestion],
+        **motion.extra,
     })
     out = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "inbetween")
-    out = out.on_skeleton(keys.skeleton).resampled(out_fps)
-    yield InbetweenResult(out, report, sim_clip)
+    return InbetweenResult(out.on_skeleton(keys.skeleton).resampled(out_fps), report, sim_clip)
 
 
 def _report(keys: Keyframes, sim_clip: CanonicalClip, name: str, seed: int, falls: list[float],

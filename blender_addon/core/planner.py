@@ -1,0 +1,312 @@
+"""A SAMCON-style sampling planner: fully physical motion that follows a reference to the keys.
+
+The motion is planned in segments of ``segment_steps`` control steps (0.1 s). Each segment
+starts from every kept simulator state; from each, candidates run with PD targets = the
+reference's (``base_ctrl``, the same targets the key tracker uses) + a Gaussian offset on the
+legs and trunk, blended linearly from the parent's offset so targets never jump; the first
+candidate per state keeps its parent's offset. All candidates of a segment are one
+``mujoco.rollout`` call on the thread pool. The ``kept`` cheapest end states go on
+(``planner_cost.StepCost``: reference tracking, balance, key hits, falls). When every candidate
+fell (a dead end) the search goes back ``backtrack_s`` and retries with more samples; a segment
+whose cost spikes above its recent history is redone with twice the samples. At the end the
+parent links are followed back from the cheapest state: the committed motion is the simulated
+states of one candidate chain, exactly what MuJoCo computed from the chosen controls
+(``PlanResult.ctrl`` replays it). Deterministic for a seed, and independent of the thread
+count (each rollout is its own simulation; only the noise is random, drawn here).
+No bpy or torch here.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .planner_cost import CostWeights, Readings, StepCost, planner_xml, reference_readings
+
+# Sampling noise (rad) per actuated joint and axis (x, y, z for balls; hinges use the first):
+# legs and trunk only, arms follow the reference.
+NOISE_RAD: dict[str, tuple[float, float, float]] = {
+    "UpperLeg_L": (0.30, 0.35, 0.10), "UpperLeg_R": (0.30, 0.35, 0.10),
+    "Foot_L": (0.20, 0.30, 0.10), "Foot_R": (0.20, 0.30, 0.10),
+    "Spine": (0.05, 0.05, 0.05), "Chest": (0.05, 0.05, 0.05),
+    "LowerLeg_L": (0.15, 0.0, 0.0), "LowerLeg_R": (0.15, 0.0, 0.0),
+    "Toes_L": (0.10, 0.0, 0.0), "Toes_R": (0.10, 0.0, 0.0),
+}  # fmt: skip
+DEFAULT_SAMPLES = 600
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """How hard the planner searches."""
+
+    samples: int = DEFAULT_SAMPLES
+    """Candidates per segment (the budget): cost grows linearly with it."""
+    kept: int = 0
+    """States kept per segment; 0: samples / 10."""
+    segment_steps: int = 3
+    """Control steps per segment (3 at 30 Hz: 0.1 s)."""
+    noise_scale: float = 1.0
+    """Multiplies ``NOISE_RAD``."""
+    offset_memory: float = 0.0
+    """Correlation of a segment's offset with its parent's (0: fresh every segment); higher
+    means smaller changes of the PD targets from one segment to the next."""
+    backtrack_s: float = 1.0
+    """How far a dead end goes back."""
+    max_backtracks: int = 6
+    """Dead ends retried per clip before a fall is accepted (and reported)."""
+    backtrack_growth: float = 2.0
+    """Samples multiply by this on each retry of the same stretch (up to 8×)."""
+    spike_factor: float = 4.0
+    """A segment costing more than this × the median of the last 10 is redone with 2× samples."""
+    threads: int | None = None
+    """Rollout threads; None: every core."""
+    weights: CostWeights = field(default_factory=CostWeights)
+
+    def kept_states(self) -> int:
+        return max(1, self.kept or self.samples // 10)
+
+
+@dataclass
+class PlanStats:
+    samples: int = 0
+    physics_steps: int = 0
+    backtracks: int = 0
+    redone_segments: int = 0
+    segments: int = 0
+    segment_cost: list[float] = field(default_factory=list)
+
+
+@dataclass
+class PlanResult:
+    qpos: np.ndarray  # [steps + 1, nq] at every control step, from the start state
+    qvel: np.ndarray  # [steps + 1, nv]
+    ctrl: np.ndarray  # [steps * substeps, nu + xfrc]: the controls that reproduce it
+    fallen: np.ndarray  # [steps] bool, after each control step
+    stats: PlanStats
+
+
+@dataclass
+class _Beam:
+    """The kept states after one segment, and how they were reached."""
+
+    state: np.ndarray  # [B, nstate] at the segment's end
+    offset: np.ndarray  # [B, nu] offset the segment ended with
+    parent: np.ndarray  # [B] index into the previous beam
+    cost: np.ndarray  # [B] this segment's cost
+    qpos: np.ndarray  # [B, L, nq] after each control step of the segment
+    qvel: np.ndarray  # [B, L, nv]
+    fallen: np.ndarray  # [B, L]
+    ctrl: np.ndarray  # [B, L * substeps, ncontrol]
+
+
+class SamplingPlanner:
+    """Plans one clip: ``plan`` yields progress in [0, 1], then a :class:`PlanResult`."""
+
+    name = "planner (sampling, physical)"
+    observation = None  # reads the simulator's states, not a policy observation
+    velocity_lead_s = 0.1  # PD targets led like the policies' (kd / kp)
+    reference = "kinematic"  # the keys' slerp is no gait: sampling around it falls
+
+    def __init__(self, humanoid, config: PlannerConfig = PlannerConfig()):
+        import mujoco
+
+        from .kinematics import QposLayout
+        from .sim import ActuatorLayout
+
+        self._mj = mujoco
+        self.config = config
+        xml, self.sensors = planner_xml(humanoid)
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.layout = QposLayout.of(humanoid, self.model)
+        self.actuators = ActuatorLayout.of(humanoid)
+        self.substeps = humanoid.config.physics_hz // 30
+        self.cost = StepCost(self.layout, self.sensors, humanoid.skeleton.offsets_m[0, 2],
+                             config.weights)
+        self.sigma = self._noise(humanoid) * config.noise_scale
+        self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.nstate = mujoco.mj_stateSize(self.model, self.spec)
+        self.threads = max(1, config.threads or os.cpu_count() or 1)
+
+    def _noise(self, humanoid) -> np.ndarray:
+        sigma = np.zeros(self.actuators.nu)
+        for name, first in zip(self.actuators.joints, self.actuators.first):
+            s = NOISE_RAD.get(name)
+            if s is None:
+                continue
+            n = 3 if humanoid.joint_kind[name] == "ball" else 1
+            sigma[first:first + n] = s[:n]
+        return sigma
+
+    def start_state(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        mj = self._mj
+        d = mj.MjData(self.model)
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        mj.mj_forward(self.model, d)
+        out = np.empty(self.nstate)
+        mj.mj_getState(self.model, d, out, self.spec)
+        return out
+
+    def plan(self, qpos0: np.ndarray, qvel0: np.ndarray, base_ctrl: np.ndarray,
+             ref_qpos: np.ndarray, ref_qvel: np.ndarray, key_steps: np.ndarray,
+             xfrc: np.ndarray | None = None, seed: int = 0
+             ) -> Iterator[float | PlanResult]:
+        """``base_ctrl`` [steps, nu]: the reference's PD targets of each control step;
+        ``ref_qpos``/``ref_qvel`` [steps, ...]: the reference after each step; ``key_steps``:
+        indices of steps ending on a key; ``xfrc`` [steps * substeps, nbody * 6] or None:
+        pushes per physics step. Yields progress, then the result."""
+        from mujoco import rollout
+
+        steps = len(base_ctrl)
+        ref = reference_readings(self.model, ref_qpos, ref_qvel)
+        at_key = np.zeros(steps, dtype=bool)
+        at_key[np.asarray(key_steps, dtype=int)] = True
+        runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc)
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5A3C]))
+        seg = self.config.segment_steps
+        bounds = list(range(0, steps, seg)) + [steps]
+        start = self.start_state(qpos0, qvel0)
+        root = _Beam(start[None], np.zeros((1, self.actuators.nu)), np.zeros(1, int),
+                     np.zeros(1), qpos0[None, None], qvel0[None, None],
+                     np.zeros((1, 1), bool), np.zeros((1, 0, runner.ncontrol)))
+        beams: list[_Beam] = [root]
+        stats = PlanStats()
+        retries: dict[int, int] = {}
+        try:
+            k = 0
+            while k < len(bounds) - 1:
+                grow = self.config.backtrack_growth ** min(retries.get(k, 0), 3)
+                beam = runner.segment(beams[k], bounds[k], bounds[k + 1],
+                                      int(self.config.samples * grow), rng, stats)
+                if np.all(beam.fallen.any(axis=1)) and stats.backtracks < \
+                        self.config.max_backtracks:
+                    back = max(0, k - int(round(self.config.backtrack_s * 30 / seg)))
+                    retries[back] = retries.get(back, 0) + 1
+                    stats.backtracks += 1
+                    del beams[back + 1:]
+                    k = back
+                    continue
+                beams.append(beam)
+                stats.segment_cost.append(float(beam.cost.min()))
+                k += 1
+                yield bounds[k] / steps
+        finally:
+            runner.close()
+        stats.segments = len(bounds) - 1
+        yield _trace(beams, runner.ncontrol, stats)
+
+
+class _Runner:
+    """One segment's candidates: controls, one rollout call, costs, selection."""
+
+    def __init__(self, planner: SamplingPlanner, rollout, base_ctrl, ref: Readings,
+                 at_key: np.ndarray, xfrc):
+        self.p, self.base, self.ref, self.at_key, self.xfrc = planner, base_ctrl, ref, at_key, xfrc
+        self.nu = planner.actuators.nu
+        self.ncontrol = self.nu + (xfrc.shape[1] if xfrc is not None else 0)
+        mj = planner._mj
+        self.control_spec = mj.mjtState.mjSTATE_CTRL | (
+            mj.mjtState.mjSTATE_XFRC_APPLIED if xfrc is not None else 0)
+        self.datas = [mj.MjData(planner.model) for _ in range(planner.threads)]
+        self.pool = rollout.Rollout(nthread=planner.threads) if planner.threads > 1 else None
+        self.rollout = rollout
+        self.history: list[float] = []
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.close()
+            self.pool = None
+
+    def segment(self, beam: _Beam, s0: int, s1: int, samples: int, rng, stats: PlanStats
+                ) -> _Beam:
+        out = self._search(beam, s0, s1, samples, rng, stats)
+        best = float(out.cost.min())
+        recent = self.history[-10:]
+        if len(recent) >= 3 and best > self.p.config.spike_factor * float(np.median(recent)):
+            stats.redone_segments += 1
+            again = self._search(beam, s0, s1, 2 * samples, rng, stats)
+            out = _best_of(out, again, self.p.config.kept_states())
+        self.history.append(float(out.cost.min()))
+        return out
+
+    def _base(self, s0: int, s1: int) -> np.ndarray:
+        """[L × substeps, nu]: the reference's targets at every physics step, interpolated
+        between the control steps' (centred on them), so the PD targets never jump."""
+        sub = self.p.substeps
+        f = s0 - 0.5 + (np.arange((s1 - s0) * sub) + 1.0) / sub
+        f = np.clip(f, 0.0, len(self.base) - 1.0)
+        i0 = np.minimum(np.floor(f).astype(int), len(self.base) - 2) if len(self.base) > 1 \
+            else np.zeros(len(f), int)
+        w = (f - i0)[:, None]
+        i1 = np.minimum(i0 + 1, len(self.base) - 1)
+        return self.base[i0] * (1.0 - w) + self.base[i1] * w
+
+    def _search(self, beam: _Beam, s0: int, s1: int, samples: int, rng, stats) -> _Beam:
+        p, sub = self.p, self.p.substeps
+        n_beam = len(beam.state)
+        per = max(1, samples // n_beam)
+        parent = np.repeat(np.arange(n_beam), per)
+        n = len(parent)
+        rho = p.config.offset_memory
+        old = beam.offset[parent]
+        fresh = rng.standard_normal((n, self.nu)) * p.sigma
+        fresh[::per] = 0.0  # the first candidate of each state decays towards the reference
+        new = rho * old + np.sqrt(1.0 - rho**2) * fresh
+        length = s1 - s0
+        blend = (np.arange(length * sub) + 1.0) / (length * sub)  # reached at the segment's end
+        ctrl = self._base(s0, s1)[None] + old[:, None] + blend[None, :, None] * (new - old)[:, None]
+        if self.xfrc is not None:
+            push = np.broadcast_to(self.xfrc[None, s0 * sub:s1 * sub],
+                                   (n, length * sub, self.xfrc.shape[1]))
+            ctrl = np.concatenate([ctrl, push], axis=-1)
+        kwargs = dict(control_spec=self.control_spec, skip_checks=False)
+        if self.pool is not None:
+            state, sensors = self.pool.rollout(p.model, self.datas, beam.state[parent], ctrl,
+                                               **kwargs)
+        else:
+            state, sensors = self.rollout.rollout(p.model, self.datas[0], beam.state[parent],
+                                                  ctrl, **kwargs)
+        stats.samples += n
+        stats.physics_steps += n * length * sub
+        ends = np.arange(length) * sub + sub - 1
+        nq, nv = p.model.nq, p.model.nv
+        qpos = state[:, ends, 1:1 + nq]
+        qvel = state[:, ends, 1 + nq:1 + nq + nv]
+        sim = Readings(qpos, qvel, sensors[:, ends])
+        ref = Readings(self.ref.qpos[s0:s1], self.ref.qvel[s0:s1], self.ref.sensors[s0:s1])
+        step_cost = p.cost(sim, ref, self.at_key[s0:s1])
+        bad = ~np.all(np.isfinite(state[:, -1]), axis=-1)
+        cost = np.where(bad, np.inf, step_cost.sum(axis=1))
+        fallen = p.cost.fallen(sim) | bad[:, None]
+        keep = np.argsort(cost, kind="stable")[:p.config.kept_states()]
+        return _Beam(state[keep, -1], new[keep], parent[keep], cost[keep], qpos[keep],
+                     qvel[keep], fallen[keep], ctrl[keep])
+
+
+def _best_of(a: _Beam, b: _Beam, kept: int) -> _Beam:
+    """The ``kept`` cheapest of two searches of the same segment from the same beam."""
+    cost = np.concatenate([a.cost, b.cost])
+    keep = np.argsort(cost, kind="stable")[:kept]
+    return _Beam(*(np.concatenate([getattr(a, f), getattr(b, f)])[keep]
+                   for f in _Beam.__dataclass_fields__))
+
+
+def _trace(beams: list[_Beam], ncontrol: int, stats: PlanStats) -> PlanResult:
+    """Follow the parent links back from the cheapest final state."""
+    i = int(np.argmin(beams[-1].cost))
+    qpos, qvel, fallen, ctrl = [], [], [], []
+    for beam in reversed(beams[1:]):
+        qpos.append(beam.qpos[i])
+        qvel.append(beam.qvel[i])
+        fallen.append(beam.fallen[i])
+        ctrl.append(beam.ctrl[i])
+        i = int(beam.parent[i])
+    first = beams[0]
+    return PlanResult(np.concatenate([first.qpos[0], *reversed(qpos)]),
+                      np.concatenate([first.qvel[0], *reversed(qvel)]),
+                      np.concatenate(list(reversed(ctrl))) if ctrl else np.zeros((0, ncontrol)),
+                      np.concatenate(list(reversed(fallen))) if fallen else np.zeros(0, bool),
+                      stats)

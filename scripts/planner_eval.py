@@ -1,0 +1,111 @@
+"""Measure the sampling planner on whole BVH clips, keys every 1 s, fully physical.
+
+    python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
+        [--random-pushes SEED] [--out results.json]
+
+Per clip: falls, key MPJPE and key root error, in-between MPJPE against the mocap and the keys'
+slerp's, foot skate and jerk against the mocap's, penetration, wall time and physics steps;
+then the means. The reference is the learned kinematic motion through the keys (the planner's
+default), with its slerp fallback. Figures are the ones the gates of the planner issue name.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from blender_addon.core.clip import CanonicalClip, load_bvh_clip  # noqa: E402
+from blender_addon.core.defaults import default_humanoid  # noqa: E402
+from blender_addon.core.engine import inbetween  # noqa: E402
+from blender_addon.core.keyframes import keys_every  # noqa: E402
+from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel  # noqa: E402
+from blender_addon.core.metrics import motion_metrics  # noqa: E402
+from blender_addon.core.planner import PlannerConfig, SamplingPlanner  # noqa: E402
+from blender_addon.core.reference import engine_reference, slerp_reference  # noqa: E402
+
+
+def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
+                  push_seed: int | None, model: KinematicModel) -> dict:
+    clip = load_bvh_clip(path).clip
+    if seconds is not None:
+        n = min(clip.num_frames, int(round(seconds * clip.fps)) + 1)
+        clip = replace(clip, root_pos_m=clip.root_pos_m[:n], local_quat_wxyz=clip.local_quat_wxyz[:n])
+    keys = keys_every(clip, 1.0)
+    humanoid = default_humanoid()
+    reference, kind, _ = engine_reference(keys, "kinematic", model)
+    t0 = time.perf_counter()
+    res = inbetween(keys, controller=SamplingPlanner(humanoid, config), humanoid=humanoid,
+                    reference=reference, random_push_seed=push_seed)
+    wall = time.perf_counter() - t0
+    rep = res.report.to_dict()
+    got = motion_metrics(res.clip.resampled(clip.fps), humanoid, keys, clip)
+    mocap = motion_metrics(clip, humanoid)
+    slerp = slerp_reference(keys, clip.fps)
+    slerp_clip = CanonicalClip(slerp.root_pos_m, slerp.local_quat_wxyz, clip.fps, clip.skeleton)
+    slerp_m = motion_metrics(slerp_clip, humanoid, keys, clip)
+    return {"clip": path.stem, "duration_s": keys.duration_s, "reference": kind,
+            "fell": res.report.fell, "fall_times_s": rep["fall_times_s"],
+            "key_mpjpe_m": got["key_mpjpe_m"], "key_root_error_m": got["key_root_error_m"],
+            "inbetween_mpjpe_m": got["inbetween_mpjpe_m"],
+            "slerp_inbetween_mpjpe_m": slerp_m["inbetween_mpjpe_m"],
+            "skate_mm_per_frame": got["skate_mm_per_frame"],
+            "mocap_skate_mm_per_frame": mocap["skate_mm_per_frame"],
+            "jerk_m_per_s3": got["jerk_m_per_s3"], "mocap_jerk_m_per_s3": mocap["jerk_m_per_s3"],
+            "max_penetration_mm": rep["max_penetration_m"] * 1000, "wall_s": wall,
+            **rep["planner"]}
+
+
+def summary(rows: list[dict]) -> dict:
+    mean = lambda k: float(np.mean([r[k] for r in rows]))  # noqa: E731
+    return {"clips": len(rows), "falls": sum(r["fell"] for r in rows),
+            "key_mpjpe_cm": 100 * mean("key_mpjpe_m"),
+            "key_root_error_cm": 100 * mean("key_root_error_m"),
+            "inbetween_over_slerp": mean("inbetween_mpjpe_m") / mean("slerp_inbetween_mpjpe_m"),
+            "skate_over_mocap": mean("skate_mm_per_frame") / mean("mocap_skate_mm_per_frame"),
+            "jerk_over_mocap": mean("jerk_m_per_s3") / mean("mocap_jerk_m_per_s3"),
+            "max_penetration_mm": max(r["max_penetration_mm"] for r in rows),
+            "wall_s_per_motion_s": sum(r["wall_s"] for r in rows)
+            / sum(r["duration_s"] for r in rows),
+            "physics_steps_per_motion_s": sum(r["physics_steps"] for r in rows)
+            / sum(r["duration_s"] for r in rows)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("clips", nargs="+", type=Path)
+    p.add_argument("--samples", type=int, default=PlannerConfig().samples)
+    p.add_argument("--noise", type=float, default=PlannerConfig().noise_scale)
+    p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
+    p.add_argument("--random-pushes", type=int, default=None, metavar="SEED")
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args(argv)
+    config = PlannerConfig(samples=args.samples, noise_scale=args.noise)
+    model = KinematicModel(DEFAULT_KINEMATIC_FILE)
+    rows = []
+    for path in args.clips:
+        row = evaluate_clip(path, config, args.seconds, args.random_pushes, model)
+        rows.append(row)
+        print(f"{row['clip']}: {row['duration_s']:.1f} s, falls {row['fall_times_s'] or 'none'}, "
+              f"key {100 * row['key_mpjpe_m']:.1f} cm (root {100 * row['key_root_error_m']:.1f}), "
+              f"in-between {100 * row['inbetween_mpjpe_m']:.1f} cm (slerp "
+              f"{100 * row['slerp_inbetween_mpjpe_m']:.1f}), skate {row['skate_mm_per_frame']:.1f} "
+              f"(mocap {row['mocap_skate_mm_per_frame']:.1f}), jerk {row['jerk_m_per_s3']:.0f} "
+              f"(mocap {row['mocap_jerk_m_per_s3']:.0f}), {row['wall_s']:.1f} s", flush=True)
+        if args.out:
+            args.out.write_text(json.dumps({"config": vars(args) | {"clips": None},
+                                            "rows": rows, "summary": summary(rows)},
+                                           indent=1, default=str))
+    print(json.dumps(summary(rows), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
