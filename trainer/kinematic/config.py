@@ -84,6 +84,9 @@ class TrainConfig:
     """Weight of the penetration term: depth (m) of foot joints below their planted height."""
     w_contact: float = 0.1
     """Weight of the contact head's binary cross-entropy."""
+    w_jerk: float = 0.0
+    """Weight of the L1 loss on the third frame differences of global joint positions (m per
+    frame³) against the mocap's: penalises the high sine modes' wobble; 0: none."""
     seed: int = 0
     """Seed of the window draws and the initial weights."""
     threads: int = 1

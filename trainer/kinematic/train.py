@@ -78,6 +78,11 @@ def to_torch(batch: Batch) -> dict[str, torch.Tensor]:
     return {k: torch.from_numpy(np.ascontiguousarray(v)).float() for k, v in vars(batch).items()}
 
 
+def _third_diff(pos: torch.Tensor) -> torch.Tensor:
+    """Third differences along the frames of [B, N, J, 3] positions."""
+    return pos[:, 3:] - 3 * pos[:, 2:-1] + 3 * pos[:, 1:-2] - pos[:, :-3]
+
+
 def losses(net: KinematicNet, b: dict[str, torch.Tensor], offsets: torch.Tensor,
            planted: torch.Tensor, cfg: TrainConfig) -> dict[str, torch.Tensor]:
     rot_res, root_res, logits = net(b["features"], b["tau"])
@@ -92,8 +97,11 @@ def losses(net: KinematicNet, b: dict[str, torch.Tensor], offsets: torch.Tensor,
            "skate": (speed * held).sum() / held.sum().clamp(min=1.0),
            "penetration": torch.relu(planted - feet[..., 2]).mean(),
            "contact": F.binary_cross_entropy_with_logits(logits, b["gt_contact"])}
+    if cfg.w_jerk > 0:
+        out["jerk"] = (_third_diff(pos) - _third_diff(b["gt_pos"])).abs().mean()
     out["total"] = (cfg.w_pos * out["pos"] + cfg.w_rot * out["rot"] + cfg.w_skate * out["skate"]
-                    + cfg.w_penetration * out["penetration"] + cfg.w_contact * out["contact"])
+                    + cfg.w_penetration * out["penetration"] + cfg.w_contact * out["contact"]
+                    + cfg.w_jerk * out.get("jerk", 0.0))
     return out
 
 
