@@ -107,3 +107,21 @@ def test_draw_weights_by_dataset_prefix(walk):
     assert np.mean(clip == 0) == pytest.approx(0.75, abs=0.03)
     with pytest.raises(ValueError, match="PREFIX=WEIGHT"):
         parse_weights("dataset-1")
+
+
+def test_an_input_clip_bounds_what_out_of_range_features_do():
+    import torch
+
+    from blender_addon.core.kinematic_model import FEATURE_DIM
+    from trainer.kinematic.config import ModelConfig
+    from trainer.kinematic.net import KinematicNet
+
+    torch.manual_seed(0)
+    net = KinematicNet(ModelConfig(hidden=16, layers=1, input_clip=4.0),
+                       torch.zeros(FEATURE_DIM), torch.ones(FEATURE_DIM))
+    torch.nn.init.normal_(net.head.weight)
+    tau = torch.linspace(0, 1, 7)[None]
+    far, farther = torch.full((1, FEATURE_DIM), 10.0), torch.full((1, FEATURE_DIM), 1000.0)
+    with torch.no_grad():
+        assert torch.equal(net(far, tau)[0], net(farther, tau)[0])
+        assert not torch.equal(net(far, tau)[0], net(far * 0.1, tau)[0])

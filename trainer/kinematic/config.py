@@ -19,6 +19,9 @@ class ModelConfig:
     both keys by construction)."""
     contact_modes: int = 6
     """Cosine modes cos(k·pi·tau), k = 0..contact_modes-1, for the foot-contact logits."""
+    input_clip: float = 0.0
+    """Clamp of the normalised key features to ±this many standard deviations, inside the graph
+    (bounds what another rig's out-of-range rotations can do); 0: none (the shipped model)."""
     dropout: float = 0.0
     """Dropout after each hidden layer in training (0: none, and the shipped model's layer
     layout); off in the exported graph."""

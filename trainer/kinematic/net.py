@@ -46,7 +46,10 @@ class KinematicNet(nn.Module):
         """``keys`` [B, F], ``tau`` [B, N] -> rot residual [B, N, J, 3] (axis-angle, rad), root
         residual [B, N, 3] (m, facing frame), contact logits [B, N, C]."""
         b, n = tau.shape
-        coef = self.head(self.body((keys - self.feat_mean) / self.feat_std))
+        x = (keys - self.feat_mean) / self.feat_std
+        if self.cfg.input_clip > 0:
+            x = x.clamp(-self.cfg.input_clip, self.cfg.input_clip)
+        coef = self.head(self.body(x))
         split = self.cfg.modes * CHANNELS
         c_res = coef[:, :split].reshape(b, self.cfg.modes, CHANNELS)
         c_con = coef[:, split:].reshape(b, self.cfg.contact_modes, len(CONTACT_JOINTS))
