@@ -1,7 +1,8 @@
 """Bake an armature of a .blend file headless, two ways:
 
     blender --background SCENE.blend --python blender_addon/batch.py -- --armature NAME \\
-        --out OUT.blend [--mode physics|kinematic] [--policy FILE|none] [--assist A] \\
+        --out OUT.blend [--mode physics|kinematic] [--controller planner|policy|tracker] \\
+        [--policy FILE|none] [--budget SAMPLES] [--assist A] \\
         [--push SPEC ...] [--random-pushes SPEC] [--seed N] [--reference slerp|kinematic] \\
         [--kinematic-model FILE] [--in-place] [--rig PRESET] [--mapping PRESET.json] \\
         [--report R.json]
@@ -22,14 +23,22 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import traceback
 from pathlib import Path
 
 PUSH_HELP = ("FRAME:BODY:DX,DY,DZ:NEWTONS[:DURATION_S], e.g. 61:Chest:1,0,0:250:0.2 (the "
              "scene frame where it starts; direction in Blender world axes)")
 MODES = ("physics", "kinematic")
+CONTROLLERS = ("planner", "policy", "tracker")
 REFERENCES = ("slerp", "kinematic")
 RANDOM_HELP = ("SEED[:RATE_PER_S[:NEWTONS]]: random horizontal chest pushes, on average RATE "
                "a second (1/3) of NEWTONS (225)")
+
+
+def _user_error():
+    from .core.errors import UserError
+
+    return UserError
 
 
 def split_argv(argv: list[str]) -> tuple[list[str], bool]:
@@ -48,8 +57,15 @@ def parser(scene_open: bool) -> argparse.ArgumentParser:
         p.add_argument("scene", type=Path, help="the .blend file to open")
     p.add_argument("--armature", required=True, help="name of the armature object")
     p.add_argument("--out", type=Path, required=True, help="where to save the baked .blend")
-    p.add_argument("--policy", default=None, help="ONNX policy; default: the bundled policy if "
-                   "there is one, else the non-learned key tracker; 'none': the key tracker")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="physics mode: planner (the default: sampling-based, fully physical), "
+                        "policy (the ONNX policy: fast, less robust) or tracker (PD on the "
+                        "reference, a baseline)")
+    p.add_argument("--policy", default=None, metavar="FILE",
+                   help="the policy file for --controller policy (alone it implies it); "
+                        "default: the bundled policy; 'none': the key tracker")
+    p.add_argument("--budget", type=int, default=None, metavar="SAMPLES",
+                   help="planner: candidates per 0.1 s segment (default: the planner's)")
     p.add_argument("--mode", choices=MODES, default="physics", help="physics (default): "
                    "simulate between the keys; kinematic: the learned kinematic preview, no "
                    "physics (no policy, pushes or assist)")
@@ -83,10 +99,10 @@ def parse_random(spec: str):
     try:
         values = [float(x) for x in parts]
     except ValueError:
-        raise ValueError(f"random pushes {spec!r}: numbers expected; format {RANDOM_HELP}"
+        raise _user_error()(f"random pushes {spec!r}: numbers expected; format {RANDOM_HELP}"
                          ) from None
     if not 1 <= len(values) <= 3 or values[0] != int(values[0]):
-        raise ValueError(f"random pushes {spec!r}: expected {RANDOM_HELP}")
+        raise _user_error()(f"random pushes {spec!r}: expected {RANDOM_HELP}")
     defaults = RandomPushSpec()
     rate = values[1] if len(values) > 1 else defaults.rate_per_s
     strength = values[2] if len(values) > 2 else defaults.strength_n
@@ -104,12 +120,13 @@ def options_from_args(args: argparse.Namespace, settings=None):
         physics_only = [name for name, used in (
             ("--push", args.push), ("--random-pushes", args.random_pushes is not None),
             ("--assist", args.assist != 0.0), ("--policy", args.policy is not None),
+            ("--controller", args.controller is not None), ("--budget", args.budget is not None),
             ("--reference", args.reference is not None)) if used]
         if physics_only:
-            raise ValueError(f"{', '.join(physics_only)} only apply to --mode physics; the "
+            raise _user_error()(f"{', '.join(physics_only)} only apply to --mode physics; the "
                              "kinematic mode simulates nothing")
     elif args.kinematic_model is not None and args.reference != "kinematic":
-        raise ValueError("--kinematic-model only applies to --mode kinematic or --reference "
+        raise _user_error()("--kinematic-model only applies to --mode kinematic or --reference "
                          "kinematic")
     pushes = []
     for spec in args.push:
@@ -117,10 +134,15 @@ def options_from_args(args: argparse.Namespace, settings=None):
         pushes.append(PushSpec(p.start_s, p.body, p.direction, p.magnitude_n, p.duration_s))
     policy = POLICY_AUTO if args.policy is None else (
         POLICY_TRACKER if args.policy == "none" else str(Path(args.policy).resolve()))
+    controller = args.controller or ("policy" if args.policy not in (None, "none") else
+                                     "tracker" if args.policy == "none" else "planner")
+    if args.policy == "none" and controller != "tracker":
+        raise _user_error()(f"--policy none contradicts --controller {controller}")
     bones = mapping_dict(settings) if settings is not None else {}
     if args.mapping is not None:
         _, bones = preset_from_json(args.mapping.read_text(), args.mapping.name)
-    return BakeOptions(policy=policy, seed=args.seed, pushes=tuple(pushes),
+    return BakeOptions(controller=controller, policy=policy, budget=args.budget,
+                       seed=args.seed, pushes=tuple(pushes),
                        random_pushes=parse_random(args.random_pushes)
                        if args.random_pushes else None,
                        in_place=args.in_place, bones=bones, rig=args.rig,
@@ -195,6 +217,15 @@ def main(argv: list[str] | None = None) -> int:
     except user_errors() as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        if exc.filename is None:
+            traceback.print_exc()
+            return 1
+        print(f"error: {exc.filename}: {exc.strerror}", file=sys.stderr)
+        return 2
+    except Exception:  # a bug: its traceback, and exit 1 even under blender -b
+        traceback.print_exc()
+        return 1
 
 
 def _import_package():

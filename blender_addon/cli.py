@@ -13,6 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from .cli_args import PUSH_HELP, parse_push
+from .core.errors import UserError
+from .core.planner import DEFAULT_SAMPLES
+from .core.request import CONTROLLERS
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -35,9 +38,17 @@ def _parser() -> argparse.ArgumentParser:
                          "follows between the keys: their slerp or the learned kinematic "
                          "in-betweener's motion (--kinematic-model or the bundled one); default: "
                          "what the policy was trained on (the slerp for the key tracker)")
-    ib.add_argument("--policy", default=None,
-                    help="ONNX policy; default: the bundled policy if there is one, else the "
-                         "non-learned key tracker; 'none' forces the key tracker")
+    ib.add_argument("--controller", choices=CONTROLLERS, default=None,
+                    help="physics mode: planner (the default: sampling-based, fully physical, "
+                         "~3 s per second of motion), policy (the ONNX policy: ~0.1 s per "
+                         "second, less robust) or tracker (PD on the reference, a baseline)")
+    ib.add_argument("--policy", default=None, metavar="FILE",
+                    help="the policy file for --controller policy (alone it implies it); "
+                         "default: the bundled policy; 'none': the key tracker")
+    ib.add_argument("--budget", type=int, default=None, metavar="SAMPLES",
+                    help=f"planner: candidates per 0.1 s segment (default {DEFAULT_SAMPLES}; "
+                         "cost grows linearly, robustness too)")
+    ib.add_argument("--progress", action="store_true", help="print progress on stderr")
     ib.add_argument("--push", action="append", default=[], metavar="SPEC", help=PUSH_HELP)
     ib.add_argument("--random-pushes", type=int, default=None, metavar="SEED",
                     help="add random pushes (150–300 N on the chest for 0.2 s every 2–4 s)")
@@ -65,9 +76,11 @@ def run_kinematic_cli(args: argparse.Namespace) -> int:
                                             ("--random-pushes", args.random_pushes is not None),
                                             ("--assist", args.assist != 0.0),
                                             ("--policy", args.policy is not None),
+                                            ("--controller", args.controller is not None),
+                                            ("--budget", args.budget is not None),
                                             ("--reference", args.reference is not None)) if used]
     if physics_only:
-        raise ValueError(f"{', '.join(physics_only)} only apply to --mode physics; the "
+        raise UserError(f"{', '.join(physics_only)} only apply to --mode physics; the "
                          "kinematic mode simulates nothing")
     path = args.kinematic_model or DEFAULT_KINEMATIC_FILE
     if args.kinematic_model is None and not path.is_file():
@@ -93,65 +106,99 @@ def run_kinematic_cli(args: argparse.Namespace) -> int:
     return 0
 
 
+def controller_choice(controller: str | None, policy: str | None) -> tuple[str, str | None]:
+    """(controller, policy file) from --controller and --policy: --policy FILE alone picks the
+    policy, --policy none the key tracker; neither: the planner."""
+    if policy == "none":
+        if controller not in (None, "tracker"):
+            raise UserError(f"--policy none contradicts --controller {controller}")
+        return "tracker", None
+    if controller is None:
+        return ("policy", policy) if policy else ("planner", None)
+    return controller, policy
+
+
+def check_output_paths(*paths: Path | None) -> None:
+    """Fail before the run, not after it, when an output cannot be written there."""
+    for path in paths:
+        if path is not None and not path.parent.is_dir():
+            raise UserError(f"{path}: folder {path.parent} does not exist")
+
+
+def write_outputs(items: list[tuple[Path, str]]) -> None:
+    """Write every output to a temporary file beside it, then rename them all into place: a
+    failure leaves none of them written."""
+    temps = []
+    try:
+        for path, text in items:
+            tmp = path.with_name(f".{path.name}.partial")
+            tmp.write_text(text)
+            temps.append((tmp, path))
+        for tmp, path in temps:
+            tmp.replace(path)
+    finally:
+        for tmp, _ in temps:
+            tmp.unlink(missing_ok=True)
+
+
 def run_inbetween_cli(args: argparse.Namespace) -> int:
     if args.mode == "kinematic":
         return run_kinematic_cli(args)
-    from .core.bvh import write_bvh
+    from .core.bvh import bvh_text
     from .core.clip import bvh_from_canonical, load_bvh_clip
-    from .core.controllers import KeyTracker, OnnxPolicy
-    from .core.defaults import DEFAULT_POLICY_FILE, default_humanoid, expected_spec
-    from .core.engine import inbetween
+    from .core.engine import inbetween_result
     from .core.keyframes import keys_every
-    from .core.reference import engine_reference, preferred_reference
+    from .core.request import InbetweenRequest, RandomPushes, run
 
-    pushes = [parse_push(s) for s in args.push]
+    check_output_paths(args.out, args.report)
+    controller, policy = controller_choice(args.controller, args.policy)
     loaded = load_bvh_clip(args.input, rig=args.rig)
     keys = keys_every(loaded.clip, args.interval)
-    policy_path = args.policy
-    if policy_path is None and DEFAULT_POLICY_FILE.is_file():
-        policy_path = str(DEFAULT_POLICY_FILE)
-    controller, humanoid = KeyTracker(), None
-    if policy_path not in (None, "none"):
-        humanoid = default_humanoid()
-        controller = OnnxPolicy(policy_path, expected_spec(humanoid))
-    kind = args.reference or preferred_reference(controller)
-    model = None
-    if kind == "kinematic":
-        from .core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
-
-        model = KinematicModel(args.kinematic_model or DEFAULT_KINEMATIC_FILE)
-    reference, kind, notes = engine_reference(keys, kind, model)
-    for note in notes:
-        print(f"warning: {note}", file=sys.stderr)
-    result = inbetween(keys, controller=controller, humanoid=humanoid, pushes=pushes,
-                       random_push_seed=args.random_pushes, seed=args.seed, reference=reference,
-                       out_fps=loaded.clip.fps, assist=args.assist,
-                       key_frames=np.round(keys.times_s * loaded.clip.fps).astype(int))
-    out = bvh_from_canonical(loaded, result.clip)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_bvh(out, args.out)
+    fps = loaded.clip.fps
+    request = InbetweenRequest(
+        keys, controller=controller, policy_file=policy, reference=args.reference,
+        kinematic_model_file=str(args.kinematic_model) if args.kinematic_model else None,
+        assist=args.assist, pushes=tuple(parse_push(s) for s in args.push),
+        random_pushes=RandomPushes(args.random_pushes) if args.random_pushes is not None
+        else None, seed=args.seed, budget=args.budget, out_fps=fps,
+        key_frames=tuple(np.round(keys.times_s * fps)), frame_rate=fps)
+    result = inbetween_result(run(request), _progress_bar(args.progress, keys.duration_s))
     rep = result.report
-    for item in rep.extra["feasibility"]:
-        if item["suggestion"]:
-            print(f"warning: {item['suggestion']}", file=sys.stderr)
+    report = rep.to_dict()
+    out = bvh_from_canonical(loaded, result.clip)
+    outputs = [(args.out, bvh_text(out))]
+    if args.report:
+        outputs.append((args.report, json.dumps(
+            {"input": str(args.input), "output": str(args.out), "interval_s": args.interval,
+             **report}, indent=1)))
+    write_outputs(outputs)
+    for text in report["warnings"] + [f["suggestion"] for f in report["feasibility"]
+                                      if f["suggestion"]]:
+        print(f"warning: {text}", file=sys.stderr)
     falls = ", ".join(f"{t:.2f} s" for t in rep.fall_times_s) or "none"
     print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.count} keys; "
-          f"{rep.controller} ({kind} reference); falls: {falls}; mean key error "
-          f"{rep.to_dict()['mean_key_mpjpe_m'] * 100:.1f} cm; {rep.wall_time_s:.2f} s")
-    if args.report:
-        args.report.write_text(json.dumps({"input": str(args.input), "output": str(args.out),
-                                           "interval_s": args.interval,
-                                           "reference": kind, **rep.to_dict()},
-                                          indent=1))
+          f"{rep.controller} ({report['reference']} reference); falls: {falls}; mean key error "
+          f"{report['mean_key_mpjpe_m'] * 100:.1f} cm; {rep.wall_time_s:.2f} s")
     return 0
+
+
+def _progress_bar(show: bool, duration_s: float):
+    """A progress callback printing to stderr (seconds of motion done), or None."""
+    if not show:
+        return None
+
+    def progress(fraction: float) -> None:
+        print(f"\r{fraction * duration_s:6.1f} / {duration_s:.1f} s of motion", end="",
+              file=sys.stderr, flush=True)
+        if fraction >= 1.0:
+            print(file=sys.stderr)
+
+    return progress
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    from .core.bvh import BvhError
-    from .core.contract import PolicyError
-    from .core.keyframes import KeyframeError
-    from .core.rig_names import RigMappingError
+    from .core.errors import UserError
     from .core.sim import SimulationBlowUp
 
     try:
@@ -164,8 +211,13 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         return run_inbetween_cli(args)
     except SimulationBlowUp as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 3
-    except (BvhError, RigMappingError, KeyframeError, PolicyError, ValueError, OSError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 3
+    except UserError as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file the user named cannot be read or written
+        if exc.filename is None:
+            raise
+        print(f"error: {exc.filename}: {exc.strerror}", file=sys.stderr)
         return 2

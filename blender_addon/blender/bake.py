@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.defaults import CONTROL_HZ
+from ..core.errors import UserError
 from . import action_io
 from .bake_logic import (
     keyframes_from_samples,
@@ -34,33 +35,26 @@ from .bake_options import (
     MODE_KINEMATIC,
     OUTPUT_SUFFIX,
     BakeOptions,
-    engine_kwargs,
-    engine_pushes,
-    engine_reference,
     keys_in_range,
-    load_controller,
     load_kinematic_model,
-    reference_kind,
+    physics_request,
 )
 from .report_text import kinematic_summary, physics_summary
 from .rig_read import armature_rest, bone_path, key_frames, pose_samples
 from .rotation_modes import channels_from_quat, rotation_property
 
 
-class BakeError(ValueError):
+class BakeError(UserError):
     """Bad input for a bake; the message is for the user."""
 
 
 def user_errors() -> tuple[type[BaseException], ...]:
-    """Exceptions that mean "bad input" (reported, nothing changed) rather than a bug."""
-    from ..core.contract import PolicyError  # KinematicModelError is one
+    """Exceptions reported to the user with nothing changed: bad input (``UserError``), a
+    simulation that blew up, a cancel. Anything else is a bug and keeps its traceback."""
     from ..core.engine import Cancelled
-    from ..core.keyframes import KeyframeError
-    from ..core.rig_names import RigMappingError
     from ..core.sim import SimulationBlowUp
 
-    return (BakeError, RigMappingError, KeyframeError, PolicyError, SimulationBlowUp, Cancelled,
-            ValueError, OSError)
+    return (UserError, SimulationBlowUp, Cancelled)
 
 
 def why_not_bakeable(obj) -> str | None:
@@ -140,18 +134,13 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
         summary = kinematic_summary(model.name, result.model_time_s, result.warnings, frames)
         policy = model.name
     else:
-        controller, humanoid, spec = load_controller(options.policy)
-        pushes = engine_pushes(options, mapped.rig_map.axes_quat_wxyz, frames[0], fps,
-                               keys.duration_s)
-        kind = reference_kind(options, controller)
-        reference, kind, notes = engine_reference(options, keys, frames, fps, kind)
+        request = physics_request(options, keys, frames, fps, mapped.rig_map.axes_quat_wxyz)
         t_read = time.perf_counter() - t0
-        result = yield from _simulate(keys, engine_kwargs(options, controller, humanoid, pushes,
-                                                          frames, reference))
-        summary = physics_summary(result.report.to_dict(), float(frames[0]), fps,
-                                  kind, getattr(controller, "observation", None),
-                                  notes)
-        policy = spec.summary() if spec is not None else controller.name
+        result = yield from _simulate(request)
+        rep = result.report.to_dict()
+        summary = physics_summary(rep, float(frames[0]), fps, rep["reference"],
+                                  rep["observation"], rep["warnings"])
+        policy = rep["policy"]
     t_sim = time.perf_counter() - t0 - t_read
 
     out = out_frames(frames[0], frames[-1])
@@ -176,12 +165,13 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
                       "total_s": time.perf_counter() - t0}, out, root, rot)
 
 
-def _simulate(keys, kwargs: dict):
-    """Run the engine, yielding its progress (to 0.95: writing is the rest); returns the
+def _simulate(request):
+    """Run the request, yielding its progress (to 0.95: writing is the rest); returns the
     ``InbetweenResult``."""
-    from ..core.engine import InbetweenResult, run_inbetween
+    from ..core.engine import InbetweenResult
+    from ..core.request import run
 
-    for item in run_inbetween(keys, **kwargs):
+    for item in run(request):
         if isinstance(item, InbetweenResult):
             return item
         yield 0.95 * float(item)

@@ -12,10 +12,11 @@ engine is made.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from pathlib import Path
 
 import numpy as np
 
+from ..core.errors import UserError
+from ..core.key_spacing import DEFAULT_INTERVAL_S, KeySpacing, key_spacing  # noqa: F401
 from ..core.kinematic_model import KinematicSpec
 from ..core.reference import REFERENCES
 from ..core.rotations import quat_rotate
@@ -26,7 +27,6 @@ MODE_PHYSICS, MODE_KINEMATIC = "physics", "kinematic"
 MODES = (MODE_PHYSICS, MODE_KINEMATIC)
 OUTPUT_SUFFIX = {MODE_PHYSICS: "_physics", MODE_KINEMATIC: "_kinematic"}
 REFERENCE_SLERP, REFERENCE_KINEMATIC = REFERENCES
-DEFAULT_INTERVAL_S = (1.0, 1.0)  # what the non-learned key tracker is documented for
 KINEMATIC_INTERVAL_S: tuple[float, float] = next(
     f.default for f in fields(KinematicSpec) if f.name == "key_interval_s")
 """Key spacing the kinematic models are trained for (``KinematicSpec``'s default, 0.5–2 s)."""
@@ -61,8 +61,13 @@ class RandomPushSpec:
 
 @dataclass(frozen=True)
 class BakeOptions:
+    controller: str = "planner"
+    """"planner" (sampling, fully physical: the default), "policy" or "tracker"."""
     policy: str = POLICY_AUTO
-    """"auto" (the bundled policy, else the key tracker), "tracker", or a policy file path."""
+    """The policy controller's file: "auto" (the bundled one) or a path. "tracker" or a path
+    given with the default controller choose that controller."""
+    budget: int | None = None
+    """The planner's samples per 0.1 s segment; None: its default."""
     seed: int = 0
     """Engine seed (added to the random-push seed)."""
     pushes: tuple[PushSpec, ...] = ()
@@ -94,117 +99,88 @@ class BakeOptions:
         """Raise ``ValueError`` on a mode, reference or assist no bake accepts (before anything
         runs)."""
         if self.mode not in MODES:
-            raise ValueError(f"mode {self.mode!r} is not one of {', '.join(MODES)}")
+            raise UserError(f"mode {self.mode!r} is not one of {', '.join(MODES)}")
         if self.reference is not None and self.reference not in REFERENCES:
-            raise ValueError(f"reference {self.reference!r} is not one of "
+            raise UserError(f"reference {self.reference!r} is not one of "
                              f"{', '.join(REFERENCES)}")
         if self.mode == MODE_KINEMATIC and self.reference not in (None, REFERENCE_SLERP):
-            raise ValueError("a reference only applies to the physics mode; the kinematic mode "
+            raise UserError("a reference only applies to the physics mode; the kinematic mode "
                              "simulates nothing")
         if not (np.isfinite(self.assist) and 0.0 <= self.assist <= 1.0):
-            raise ValueError(f"assist must be between 0 and 1, got {self.assist:g}")
+            raise UserError(f"assist must be between 0 and 1, got {self.assist:g}")
+        if self.mode == MODE_PHYSICS:
+            controller, _ = self.controller_choice()
+            if controller == "planner" and self.assist > 0.0:
+                raise UserError("the planner is fully physical and takes no assist; choose the "
+                                "policy or the key tracker for an assisted bake")
+
+    def controller_choice(self) -> tuple[str, str | None]:
+        """(controller, policy file or None for the bundled one)."""
+        if self.policy == POLICY_TRACKER:
+            return "tracker", None
+        if self.policy != POLICY_AUTO and self.controller == "planner":
+            return "policy", self.policy  # a file given: the user means that policy
+        if self.controller == "policy" and not self.policy:
+            raise UserError("no policy file chosen")
+        return self.controller, None if self.policy == POLICY_AUTO else self.policy
 
 
-def engine_pushes(options: BakeOptions, world_to_canonical_wxyz: np.ndarray, first_frame: float,
-                  fps: float, duration_s: float) -> list:
-    """The engine's ``Push`` list (seconds from the first key, canonical axes)."""
-    from ..core.sim import Push, random_pushes
+def engine_pushes(options: BakeOptions, world_to_canonical_wxyz: np.ndarray,
+                  first_frame: float, fps: float) -> tuple[tuple, object | None]:
+    """The authored pushes as the core's ``Push`` (seconds from the first key, canonical
+    axes) and the random pushes as the core's ``RandomPushes``."""
+    from ..core.request import RandomPushes
+    from ..core.sim import Push
 
     out = []
     for p in options.pushes:
         if p.body not in JOINT_NAMES:
-            raise ValueError(f"push on unknown body {p.body!r}; bodies: {', '.join(JOINT_NAMES)}")
+            raise UserError(f"push on unknown body {p.body!r}; bodies: {', '.join(JOINT_NAMES)}")
         d = quat_rotate(world_to_canonical_wxyz, np.asarray(p.direction, dtype=np.float64))
         push = Push(p.body, (p.frame - first_frame) / fps, float(p.duration_s),
                     tuple(float(x) for x in d), float(p.strength_n))
         push.force_n()  # validates the direction
         if push.duration_s <= 0 or push.magnitude_n < 0:
-            raise ValueError(f"push at frame {p.frame:g}: strength must be ≥ 0 and duration > 0")
+            raise UserError(f"push at frame {p.frame:g}: strength must be ≥ 0 and duration > 0")
         out.append(push)
     rp = options.random_pushes
-    if rp is not None:
-        if rp.rate_per_s <= 0 or rp.strength_n < 0:
-            raise ValueError("random pushes: rate must be > 0 and strength ≥ 0")
-        every = 1.0 / rp.rate_per_s
-        out += random_pushes(rp.seed + options.seed, duration_s,
-                             interval_s=(every * 2 / 3, every * 4 / 3),
-                             magnitude_n=(rp.strength_n * 2 / 3, rp.strength_n * 4 / 3))
-    return out
+    if rp is None:
+        return tuple(out), None
+    if rp.rate_per_s <= 0 or rp.strength_n < 0:
+        raise UserError("random pushes: rate must be > 0 and strength ≥ 0")
+    every = 1.0 / rp.rate_per_s
+    return tuple(out), RandomPushes(rp.seed, (every * 2 / 3, every * 4 / 3),
+                                    (rp.strength_n * 2 / 3, rp.strength_n * 4 / 3))
 
 
-def load_controller(policy: str):
-    """(controller, humanoid or None, PolicySpec or None) for ``policy`` (raises PolicyError)."""
-    from ..core.contract import PolicyError
-    from ..core.controllers import KeyTracker, OnnxPolicy
-    from ..core.defaults import DEFAULT_POLICY_FILE, default_humanoid, expected_spec
+def physics_request(options: BakeOptions, keys, key_frames: np.ndarray, fps: float,
+                    world_to_canonical_wxyz: np.ndarray):
+    """The core's ``InbetweenRequest`` for a physics bake of ``keys`` (their scene frames
+    ``key_frames``; output at the control rate: the bake samples it at the scene's frames)."""
+    from ..core.defaults import CONTROL_HZ
+    from ..core.request import InbetweenRequest
 
-    if not policy:
-        raise PolicyError("no policy file chosen")
-    path = policy
-    if policy == POLICY_AUTO:
-        path = str(DEFAULT_POLICY_FILE) if DEFAULT_POLICY_FILE.is_file() else POLICY_TRACKER
-    if path == POLICY_TRACKER:
-        return KeyTracker(), None, None
-    humanoid = default_humanoid()
-    controller = OnnxPolicy(Path(path), expected_spec(humanoid))
-    return controller, humanoid, controller.spec
+    controller, policy = options.controller_choice()
+    pushes, random = engine_pushes(options, world_to_canonical_wxyz, float(key_frames[0]), fps)
+    kinematic = None if options.kinematic_model == POLICY_AUTO else options.kinematic_model
+    return InbetweenRequest(
+        keys, controller=controller, policy_file=policy, reference=options.reference,
+        kinematic_model_file=kinematic, assist=float(options.assist), pushes=pushes,
+        random_pushes=random, seed=options.seed, budget=options.budget,
+        out_fps=float(CONTROL_HZ), key_frames=tuple(float(f) for f in key_frames),
+        frame_rate=fps)
 
 
 def load_kinematic_model(choice: str, purpose: str = "the kinematic preview"):
     """The ``KinematicModel`` for ``choice`` ("auto": the bundled file); raises
     ``KinematicModelError`` naming the file when it is missing or unusable."""
-    from ..core import kinematic_model as km
+    from ..core.request import load_kinematic_model as load
 
     if not choice:
-        raise km.KinematicModelError("no kinematic model file chosen")
-    if choice == POLICY_AUTO:
-        if not km.DEFAULT_KINEMATIC_FILE.is_file():
-            raise km.KinematicModelError(
-                f"{purpose} needs a model file: the bundled {km.DEFAULT_KINEMATIC_FILE} "
-                "is missing; choose a kinematic model file")
-        return km.KinematicModel(km.DEFAULT_KINEMATIC_FILE)
-    return km.KinematicModel(Path(choice))
+        from ..core.kinematic_model import KinematicModelError
 
-
-def reference_kind(options: BakeOptions, controller) -> str:
-    """The reference a physics bake follows: the user's choice, else what the controller was
-    trained on."""
-    from ..core.reference import preferred_reference
-
-    return options.reference or preferred_reference(controller)
-
-
-def engine_reference(options: BakeOptions, keys, key_frames: np.ndarray, fps: float,
-                     kind: str) -> tuple[object | None, str, list[str]]:
-    """(the engine's ``reference``, the kind followed, warnings) for a physics bake of ``keys``
-    (the very keys the engine gets) following reference ``kind`` (``reference_kind``'s).
-    "slerp": None (the engine's own default: the keys' slerp for a tracking policy, the keys
-    for the key tracker, which interpolates them the same way); "kinematic": the kinematic
-    model's motion through the keys (or the slerp where that motion is no body's, see
-    ``core.reference.engine_reference``), and a warning naming the key frames whose spacing the
-    model was not trained for. Raises ``KinematicModelError`` on a missing or unusable model."""
-    from ..core import reference as ref
-
-    if kind != REFERENCE_KINEMATIC:
-        return None, kind, []
-    model = load_kinematic_model(options.kinematic_model, "the learned reference")
-    spacing = key_spacing(key_frames, fps, tuple(model.spec.key_interval_s), "kinematic model")
-    notes = [f"learned reference: {spacing.warning()}"] if spacing.warning() else []
-    reference, kind, fallback = ref.engine_reference(keys, kind, model)
-    return reference, kind, notes + fallback
-
-
-def engine_kwargs(options: BakeOptions, controller, humanoid, pushes: list,
-                  key_frames: np.ndarray, reference=None) -> dict:
-    """Keyword arguments of ``core.engine.run_inbetween`` (output at the control rate: the
-    bake samples it at the scene's frames itself). ``key_frames`` Shape [K]: the keys' scene
-    frames, which the feasibility suggestions name; ``reference``: ``engine_reference``'s."""
-    from ..core.defaults import CONTROL_HZ
-
-    return dict(controller=controller, humanoid=humanoid, pushes=pushes, seed=options.seed,
-                out_fps=float(CONTROL_HZ), assist=float(options.assist),
-                key_frames=np.round(np.asarray(key_frames, dtype=np.float64)).astype(int),
-                reference=reference)
+        raise KinematicModelError("no kinematic model file chosen")
+    return load(None if choice == POLICY_AUTO else choice, purpose)
 
 
 def keys_in_range(frames: np.ndarray, frame_range: tuple[float, float] | None) -> np.ndarray:
@@ -213,57 +189,22 @@ def keys_in_range(frames: np.ndarray, frame_range: tuple[float, float] | None) -
         return frames
     lo, hi = frame_range
     if hi < lo:
-        raise ValueError(f"frame range {lo:g}–{hi:g} is empty")
+        raise UserError(f"frame range {lo:g}–{hi:g} is empty")
     return frames[(frames >= lo - 1e-6) & (frames <= hi + 1e-6)]
 
 
-@dataclass(frozen=True)
-class KeySpacing:
-    count: int
-    first: float
-    last: float
-    mean_interval_s: float
-    off_frames: tuple[float, ...]
-    """Frames of the keys ending an interval outside the supported spacing."""
-    supported_s: tuple[float, float]
-    trained: str = "policy"
-    """What was trained for ``supported_s`` (named in the warning)."""
-
-    def warning(self) -> str:
-        if not self.off_frames:
-            return ""
-        lo, hi = self.supported_s
-        want = f"{lo:g} s" if lo == hi else f"{lo:g}–{hi:g} s"
-        frames = ", ".join(f"{f:g}" for f in self.off_frames[:8])
-        more = f" and {len(self.off_frames) - 8} more" if len(self.off_frames) > 8 else ""
-        return f"key spacing differs from the {self.trained}'s {want} at frames {frames}{more}"
-
-
-def key_spacing(frames: np.ndarray, fps: float, supported_s: tuple[float, float] | None = None,
-                trained: str = "policy") -> KeySpacing:
-    """Count, range and mean interval of the keys; keys whose interval from the previous key is
-    off the supported spacing by more than half a frame."""
-    f = np.asarray(frames, dtype=np.float64)
-    lo, hi = supported_s or DEFAULT_INTERVAL_S
-    if len(f) == 0:
-        return KeySpacing(0, 0.0, 0.0, 0.0, (), (lo, hi), trained)
-    gaps = np.diff(f) / fps
-    tol = 0.5 / fps
-    off = tuple(float(x) for x in f[1:][(gaps < lo - tol) | (gaps > hi + tol)])
-    mean = float(gaps.mean()) if len(gaps) else 0.0
-    return KeySpacing(len(f), float(f[0]), float(f[-1]), mean, off, (lo, hi), trained)
-
-
 def spacing_checks(frames: np.ndarray, fps: float, mode: str, reference: str,
-                   policy_interval_s: tuple[float, float] | None) -> tuple[KeySpacing, list[str]]:
+                   policy_interval_s: tuple[float, float] | None,
+                   trained: bool = True) -> tuple[KeySpacing, list[str]]:
     """The panel's key summary and its warnings for a mode: the physics mode checks against the
-    policy's spacing (and, with the learned reference, the kinematic model's too); the kinematic
-    preview against the kinematic model's (``KINEMATIC_INTERVAL_S``)."""
+    policy's spacing (``trained``: the controller was trained for a spacing; the planner was
+    not) and, with the learned reference, the kinematic model's; the kinematic preview against
+    the kinematic model's (``KINEMATIC_INTERVAL_S``)."""
     if mode == MODE_KINEMATIC:
         info = key_spacing(frames, fps, KINEMATIC_INTERVAL_S, "kinematic model")
         return info, [info.warning()] if info.warning() else []
     info = key_spacing(frames, fps, policy_interval_s)
-    out = [info.warning()] if info.warning() else []
+    out = [info.warning()] if info.warning() and trained else []
     if reference == REFERENCE_KINEMATIC:
         ref = key_spacing(frames, fps, KINEMATIC_INTERVAL_S, "kinematic model").warning()
         out += [f"learned reference: {ref}"] if ref else []

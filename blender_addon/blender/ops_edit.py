@@ -201,7 +201,7 @@ class PIB_OT_revert(_ArmatureOperator):
 
 
 class PIB_OT_check_policy(_ArmatureOperator):
-    """Load the chosen policy and show a summary of its contract"""
+    """Load the chosen controller (a policy: check its contract) and show a summary"""
 
     bl_idname = "physics_inbetween.check_policy"
     bl_label = "Check Policy"
@@ -209,12 +209,12 @@ class PIB_OT_check_policy(_ArmatureOperator):
     def execute(self, context):
         from ..core.reference import preferred_reference
         from .bake import user_errors
-        from .bake_options import load_controller
-        from .props import policy_choice
+        from .props import controller_choice
 
         settings = _armature(context).physics_inbetween
+        kind, policy = controller_choice(settings)
         try:
-            controller, _, spec = load_controller(policy_choice(settings))
+            controller, spec = _controller_for_check(kind, policy, settings.budget)
         except user_errors() as exc:
             settings.policy_summary = ""
             self.report({"ERROR"}, one_line(exc))
@@ -224,6 +224,22 @@ class PIB_OT_check_policy(_ArmatureOperator):
         settings.policy_reference = preferred_reference(controller)
         self.report({"INFO"}, settings.policy_summary)
         return {"FINISHED"}
+
+
+def _controller_for_check(kind: str, policy: str, budget: int):
+    """(controller, PolicySpec or None) the bake would use, loaded and checked."""
+    from ..core.controllers import KeyTracker
+    from ..core.defaults import default_humanoid
+    from ..core.request import load_policy
+
+    if kind == "tracker":
+        return KeyTracker(), None
+    if kind == "planner":
+        from ..core.planner import PlannerConfig, SamplingPlanner
+
+        return SamplingPlanner(default_humanoid(), PlannerConfig(samples=budget)), None
+    loaded = load_policy(None if policy == "auto" else policy)
+    return loaded, loaded.spec
 
 
 CLASSES = (PIB_OT_detect_mapping, PIB_OT_clear_mapping, PIB_OT_save_mapping,

@@ -63,7 +63,8 @@ def keys_summary(obj, scene) -> tuple[KeySpacing, list[str]] | None:
     fps = scene.render.fps / scene.render.fps_base
     mode = MODE_KINEMATIC if settings.mode == "KINEMATIC" else MODE_PHYSICS
     return spacing_checks(frames, fps, mode, shown_reference(settings),
-                          tuple(settings.policy_key_interval))
+                          tuple(settings.policy_key_interval),
+                          trained=settings.policy_mode != "PLANNER")
 
 
 class _Sub:
@@ -113,7 +114,7 @@ class PIB_PT_main(_Sub, bpy.types.Panel):
                     row.alert = True
                     row.label(text=text, icon="ERROR")
         layout.prop(settings, "mode", expand=True)
-        if settings.mode == "PHYSICS":
+        if settings.mode == "PHYSICS" and settings.policy_mode != "PLANNER":
             layout.prop(settings, "assist", slider=True)
         if settings.is_baking:
             layout.progress(factor=settings.progress, type="BAR",
@@ -157,7 +158,7 @@ class PIB_PT_mapping(_Sub, bpy.types.Panel):
 
 
 class PIB_PT_policy(_Sub, bpy.types.Panel):
-    bl_label = "Policy"
+    bl_label = "Controller"
     bl_parent_id = "PIB_PT_main"
 
     def draw(self, context):
@@ -169,6 +170,12 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
         layout.prop(settings, "policy_mode", expand=True)
         if settings.policy_mode == "FILE":
             layout.prop(settings, "policy_path", text="")
+        if settings.policy_mode == "PLANNER":
+            from ..core.planner import estimated_seconds
+
+            layout.prop(settings, "budget")
+            layout.label(text=f"about {estimated_seconds(settings.budget, 10.0):.0f} s per 10 s "
+                              "of motion (2 cores)", icon="TIME")
         row = layout.row(align=True)
         row.label(text=settings.policy_summary or "not checked yet")
         row.operator("physics_inbetween.check_policy", text="", icon="CHECKMARK")

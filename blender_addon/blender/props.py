@@ -17,6 +17,8 @@ from bpy.props import (
     StringProperty,
 )  # fmt: skip
 
+from ..core.planner import DEFAULT_SAMPLES
+from ..core.request import MIN_BUDGET
 from ..core.skeleton import JOINT_NAMES
 from .bake_options import (
     MODE_KINEMATIC,
@@ -32,11 +34,12 @@ from .bake_options import (
 
 BODY_ITEMS = [(j, j, f"push the simulated {j}") for j in JOINT_NAMES]
 POLICY_ITEMS = [
-    ("DEFAULT", "Bundled", "the policy shipped with the add-on; the non-learned key tracker "
-     "until one ships"),
-    ("FILE", "File", "an ONNX policy exported by the trainer"),
-    ("TRACKER", "Key tracker", "the non-learned controller: PD tracking of the keys' slerp, "
-     "no balance"),
+    ("PLANNER", "Planner", "sampling-based, fully physical: stays on its feet; the slowest "
+     "(the default)"),
+    ("DEFAULT", "Policy", "the policy shipped with the add-on: fast, but falls more often"),
+    ("FILE", "Policy file", "an ONNX policy exported by the trainer"),
+    ("TRACKER", "Key tracker", "the non-learned controller: PD tracking of the reference, "
+     "no balance (a baseline)"),
 ]
 
 MODE_ITEMS = [
@@ -88,7 +91,11 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
                     "towards the keys' root path and holds it upright (its cost is reported)")
     mapping: CollectionProperty(type=PIB_PG_joint)
     mapping_preset: StringProperty(name="Detected", default="")
-    policy_mode: EnumProperty(name="Policy", items=POLICY_ITEMS, default="DEFAULT")
+    policy_mode: EnumProperty(name="Controller", items=POLICY_ITEMS, default="PLANNER")
+    budget: IntProperty(
+        name="Samples", default=DEFAULT_SAMPLES, min=MIN_BUDGET, soft_max=4000,
+        description="The planner's candidates per 0.1 s of motion: more is slower and more "
+                    "robust")
     policy_path: StringProperty(name="Policy file", subtype="FILE_PATH")
     policy_summary: StringProperty(name="Policy summary", default="")
     policy_key_interval: FloatVectorProperty(
@@ -127,12 +134,13 @@ def mapping_dict(settings) -> dict[str, str]:
     return {m.joint: m.bone for m in settings.mapping if m.bone}
 
 
-def policy_choice(settings) -> str:
+def controller_choice(settings) -> tuple[str, str]:
+    """(controller, policy) as ``BakeOptions`` takes them."""
     if settings.policy_mode == "TRACKER":
-        return POLICY_TRACKER
+        return "tracker", POLICY_TRACKER
     if settings.policy_mode == "FILE":
-        return bpy.path.abspath(settings.policy_path) if settings.policy_path else ""
-    return POLICY_AUTO
+        return "policy", bpy.path.abspath(settings.policy_path) if settings.policy_path else ""
+    return ("planner" if settings.policy_mode == "PLANNER" else "policy"), POLICY_AUTO
 
 
 def picked_reference(settings) -> str | None:
@@ -145,6 +153,8 @@ def picked_reference(settings) -> str | None:
 def shown_reference(settings) -> str:
     """The reference a physics bake will follow as far as the panel knows: the user's pick, or
     the checked policy's (the bake reads the file itself)."""
+    if settings.policy_mode == "PLANNER":
+        return picked_reference(settings) or REFERENCE_KINEMATIC
     return picked_reference(settings) or settings.policy_reference
 
 
@@ -159,7 +169,9 @@ def bake_options(settings) -> BakeOptions:
     kinematic = bpy.path.abspath(settings.kinematic_path) if settings.kinematic_path else ""
     physics = settings.mode != "KINEMATIC"
     reference = picked_reference(settings) if physics else None  # the preview follows nothing
-    return BakeOptions(policy=policy_choice(settings), seed=settings.seed, pushes=pushes,
+    controller, policy = controller_choice(settings)
+    return BakeOptions(controller=controller, policy=policy, seed=settings.seed, pushes=pushes,
+                       budget=settings.budget if controller == "planner" else None,
                        random_pushes=random, frame_range=frame_range,
                        in_place=settings.use_in_place, bones=mapping_dict(settings),
                        assist=settings.assist,

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..core.bvh import TYPICAL_POSED_HEIGHT_M
+from ..core.errors import UserError
 from ..core.retarget import SourceSkeleton
 from ..core.rotations import (
     quat_conj,
@@ -81,7 +82,7 @@ def decompose(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     lin = m[:3, :3]
     scale = float(np.cbrt(abs(np.linalg.det(lin))))
     if scale < 1e-12:
-        raise ValueError("the armature object has zero scale")
+        raise UserError("the armature object has zero scale")
     return m[:3, 3].copy(), quat_from_matrix(lin / scale), scale
 
 

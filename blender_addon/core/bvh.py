@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from . import rotations as rot
+from .errors import UserError
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_BY_UPPER = {c.upper(): c for c in CHANNEL_NAMES}
@@ -27,7 +28,7 @@ _FRAMES_RE = re.compile(r"^\s*frames\s*:\s*(\S*)\s*$", re.IGNORECASE)
 _FRAME_TIME_RE = re.compile(r"^\s*frame\s+time\s*:\s*(\S*)\s*$", re.IGNORECASE)
 
 
-class BvhError(ValueError):
+class BvhError(UserError):
     """A malformed BVH file; the message is ``f"{path}:{line}: {what}"`` (line is 1-based)."""
 
     def __init__(self, path: str, line: int | None, what: str):
@@ -334,6 +335,11 @@ def read_bvh(path: str | Path) -> BvhMotion:
 
 def write_bvh(motion: BvhMotion, path: str | Path, precision: int = 6) -> None:
     """Write ``motion`` as a tab-indented BVH file, values with ``precision`` decimals."""
+    Path(path).write_text(bvh_text(motion, precision), encoding="utf-8")
+
+
+def bvh_text(motion: BvhMotion, precision: int = 6) -> str:
+    """``motion`` as the text of a tab-indented BVH file."""
     children = {j: np.flatnonzero(motion.parents == j) for j in range(len(motion.joints))}
     out, order = ["HIERARCHY"], []
 
@@ -360,7 +366,7 @@ def write_bvh(motion: BvhMotion, path: str | Path, precision: int = 6) -> None:
     out += ["MOTION", f"Frames:\t{motion.num_frames}", f"Frame Time:\t{motion.frame_time_s:.7f}"]
     row_fmt = " ".join([f"%.{precision}f"] * motion.channel_values.shape[1])
     out.extend(row_fmt % tuple(row) for row in motion.channel_values)
-    Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
+    return "\n".join(out) + "\n"
 
 
 def _posed_extent(motion: BvhMotion, max_frames: int = 16) -> np.ndarray:

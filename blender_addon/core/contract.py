@@ -11,6 +11,8 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from .errors import UserError
+
 SPEC_VERSION = 1
 METADATA_KEY = "physics_inbetween.policy_spec"
 INPUT_NAME = "obs"
@@ -19,7 +21,7 @@ CONVENTIONS = {"quaternion": "wxyz", "up": "+Z", "forward": "+X", "units": "m",
                "euler": "intrinsic"}
 
 
-class PolicyError(ValueError):
+class PolicyError(UserError):
     """A policy file that cannot be used; the message lists every problem found."""
 
 

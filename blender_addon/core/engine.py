@@ -21,6 +21,7 @@ from .assist import feasibility
 from .clip import CanonicalClip
 from .controllers import Controller, KeyTracker
 from .defaults import CONTROL_HZ
+from .errors import UserError
 from .features import features_from_datas, reference_qpos_qvel
 from .humanoid import HumanoidModel, build_humanoid
 from .keyframes import Keyframes
@@ -131,7 +132,7 @@ def _set_up(keys: Keyframes, controller, humanoid: HumanoidModel, reference: Key
     for p in schedule:
         if p.body not in sim.body_id:
             sim.close()
-            raise ValueError(f"push on unknown body {p.body!r}; bodies: {', '.join(sim.body_id)}")
+            raise UserError(f"push on unknown body {p.body!r}; bodies: {', '.join(sim.body_id)}")
     steps = int(round(sim_keys.duration_s * CONTROL_HZ))
     # PD targets at every step's end, t + 1/30, led (if the controller asks) by the motion's
     # velocity: one grid from 0 to one step past the last holds "before", "at" and "after"
@@ -162,12 +163,12 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
     always sees the keys. Reports are always against the keys. ``seed`` draws the planner's
     samples and, combined with ``random_push_seed``, the random pushes."""
     if not (np.isfinite(assist) and 0.0 <= assist <= 1.0):
-        raise ValueError(f"assist must be between 0 and 1, got {assist}")
+        raise UserError(f"assist must be between 0 and 1, got {assist}")
     t_start = time.perf_counter()
     controller = controller or KeyTracker()
     planned = hasattr(controller, "plan")
     if planned and assist > 0.0:
-        raise ValueError("the planner is fully physical: the assist applies to the policy and "
+        raise UserError("the planner is fully physical: the assist applies to the policy and "
                          "the key tracker only; set the assist to 0")
     humanoid = humanoid or build_humanoid(keys.skeleton)
     duration = float(keys.times_s[-1] - keys.times_s[0])
@@ -282,7 +283,7 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
                          "kept_states": planner.config.kept_states(),
                          "samples": st.samples, "segments": st.segments,
                          "backtracks": st.backtracks, "redone_segments": st.redone_segments,
-                         "physics_steps": st.physics_steps}}
+                         "physics_steps": st.physics_steps, "dead_ends_s": st.dead_ends_s}}
     return _Motion(plan.qpos, falls, max_pen, np.zeros(steps), extra)
 
 
@@ -326,14 +327,27 @@ def _report(keys: Keyframes, sim_clip: CanonicalClip, name: str, seed: int, fall
     return InbetweenReport(name, seed, reports, falls, pushes, wall_s, steps, max(max_pen, 0.0))
 
 
+def inbetween_result(steps: Iterator[float | InbetweenResult],
+                     progress: Callable[[float], None] | None = None,
+                     cancel: Callable[[], bool] | None = None) -> InbetweenResult:
+    """Drain a run (``run_inbetween`` or ``core.request.run``); ``cancel()`` returning True
+    stops it with :class:`Cancelled`."""
+    try:
+        for item in steps:
+            if isinstance(item, InbetweenResult):
+                return item
+            if progress is not None:
+                progress(item)
+            if cancel is not None and cancel():
+                raise Cancelled("in-between cancelled; nothing was written")
+    finally:
+        close = getattr(steps, "close", None)
+        if close is not None:
+            close()
+    raise RuntimeError("engine ended without a result")  # unreachable: the generator yields one
+
+
 def inbetween(keys: Keyframes, progress: Callable[[float], None] | None = None,
               cancel: Callable[[], bool] | None = None, **kwargs) -> InbetweenResult:
     """Run the engine to the end; ``cancel()`` returning True stops it with :class:`Cancelled`."""
-    for item in run_inbetween(keys, **kwargs):
-        if isinstance(item, InbetweenResult):
-            return item
-        if progress is not None:
-            progress(item)
-        if cancel is not None and cancel():
-            raise Cancelled("in-between cancelled; nothing was written")
-    raise RuntimeError("engine ended without a result")  # unreachable: the generator yields one
+    return inbetween_result(run_inbetween(keys, **kwargs), progress, cancel)

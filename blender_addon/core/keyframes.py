@@ -12,11 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clip import CanonicalClip
+from .errors import UserError
 from .rotations import quat_normalize, quat_slerp
 from .skeleton import Skeleton
 
 
-class KeyframeError(ValueError):
+class KeyframeError(UserError):
     """Keys that cannot be in-betweened; the message says which and why."""
 
 

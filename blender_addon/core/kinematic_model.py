@@ -255,7 +255,7 @@ class KinematicModel:
     def inbetween(self, keys: Keyframes, out_fps: float = 30.0) -> KinematicResult:
         """Dense motion at ``out_fps`` from the first key to the last, on the keys' skeleton."""
         if not (np.isfinite(out_fps) and out_fps > 0):
-            raise ValueError(f"output frame rate must be a positive number, got {out_fps}")
+            raise KinematicModelError(f"output frame rate must be a positive number, got {out_fps}")
         t_start = time.perf_counter()
         warnings = []
         lo, hi = self.spec.key_interval_s

@@ -35,7 +35,16 @@ NOISE_RAD: dict[str, tuple[float, float, float]] = {
     "LowerLeg_L": (0.15, 0.0, 0.0), "LowerLeg_R": (0.15, 0.0, 0.0),
     "Toes_L": (0.10, 0.0, 0.0), "Toes_R": (0.10, 0.0, 0.0),
 }  # fmt: skip
-DEFAULT_SAMPLES = 600
+DEFAULT_SAMPLES = 400
+# Wall time per physics step of a planner bake on 2 cores, rollouts and cost together
+# (``python -m blender_addon bench``: 22-38 µs here): for the panel's estimate only.
+SECONDS_PER_STEP_2_CORES = 30e-6
+
+
+def estimated_seconds(samples: int, motion_s: float, physics_hz: int = 240) -> float:
+    """A planner bake's expected wall time on 2 cores without dead ends (each adds ~1 s of
+    motion at 2-8× the samples)."""
+    return samples * physics_hz * motion_s * SECONDS_PER_STEP_2_CORES
 
 
 @dataclass(frozen=True)
@@ -61,6 +70,15 @@ class PlannerConfig:
     """Samples multiply by this on each retry of the same stretch (up to 8×)."""
     spike_factor: float = 4.0
     """A segment costing more than this × the median of the last 10 is redone with 2× samples."""
+    change_cost: float = 0.0
+    """× Σ ((offset − parent's offset) / σ)²: prefers offsets that change little."""
+    offset_ramp_steps: int = 1
+    """Physics steps over which a segment's offset ramps from its parent's (1: a step, as
+    SAMCON; a ramp over the whole segment fell far more often in a test, the body answering
+    the offset too late)."""
+    smooth_targets: bool = True
+    """Interpolate the reference's targets between control steps at every physics step
+    (False: hold each control step's target over its substeps, as a stepped controller)."""
     threads: int | None = None
     """Rollout threads; None: every core."""
     weights: CostWeights = field(default_factory=CostWeights)
@@ -75,6 +93,7 @@ class PlanStats:
     physics_steps: int = 0
     backtracks: int = 0
     redone_segments: int = 0
+    dead_ends_s: list[float] = field(default_factory=list)
     segments: int = 0
     segment_cost: list[float] = field(default_factory=list)
 
@@ -165,6 +184,7 @@ class SamplingPlanner:
         at_key = np.zeros(steps, dtype=bool)
         at_key[np.asarray(key_steps, dtype=int)] = True
         runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc)
+        runner.ref_qvel0 = qvel0
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5A3C]))
         seg = self.config.segment_steps
         bounds = list(range(0, steps, seg)) + [steps]
@@ -186,6 +206,7 @@ class SamplingPlanner:
                     back = max(0, k - int(round(self.config.backtrack_s * 30 / seg)))
                     retries[back] = retries.get(back, 0) + 1
                     stats.backtracks += 1
+                    stats.dead_ends_s.append(round(bounds[k + 1] / 30, 2))
                     del beams[back + 1:]
                     k = back
                     continue
@@ -232,10 +253,24 @@ class _Runner:
         self.history.append(float(out.cost.min()))
         return out
 
+    def _blew_up(self, state: np.ndarray, t0: np.ndarray) -> np.ndarray:
+        """[n] bool: non-finite values, absurd speeds, or MuJoCo's reset after a bad
+        acceleration (its clock starts again)."""
+        from .sim import MAX_SPEED
+
+        dt = self.p.model.opt.timestep
+        clock = t0[:, None] + dt * (np.arange(state.shape[1]) + 1.0)
+        qvel = state[:, :, 1 + self.p.model.nq:1 + self.p.model.nq + self.p.model.nv]
+        return (~np.all(np.isfinite(state), axis=(1, 2))
+                | np.any(np.abs(state[:, :, 0] - clock) > 0.5 * dt, axis=1)
+                | ~np.all(np.abs(qvel) <= MAX_SPEED, axis=(1, 2)))
+
     def _base(self, s0: int, s1: int) -> np.ndarray:
         """[L × substeps, nu]: the reference's targets at every physics step, interpolated
         between the control steps' (centred on them), so the PD targets never jump."""
         sub = self.p.substeps
+        if not self.p.config.smooth_targets:
+            return np.repeat(self.base[s0:s1], sub, axis=0)
         f = s0 - 0.5 + (np.arange((s1 - s0) * sub) + 1.0) / sub
         f = np.clip(f, 0.0, len(self.base) - 1.0)
         i0 = np.minimum(np.floor(f).astype(int), len(self.base) - 2) if len(self.base) > 1 \
@@ -256,7 +291,8 @@ class _Runner:
         fresh[::per] = 0.0  # the first candidate of each state decays towards the reference
         new = rho * old + np.sqrt(1.0 - rho**2) * fresh
         length = s1 - s0
-        blend = (np.arange(length * sub) + 1.0) / (length * sub)  # reached at the segment's end
+        # the new offset is reached after ``offset_ramp_steps`` physics steps
+        blend = np.minimum((np.arange(length * sub) + 1.0) / p.config.offset_ramp_steps, 1.0)
         ctrl = self._base(s0, s1)[None] + old[:, None] + blend[None, :, None] * (new - old)[:, None]
         if self.xfrc is not None:
             push = np.broadcast_to(self.xfrc[None, s0 * sub:s1 * sub],
@@ -278,8 +314,18 @@ class _Runner:
         sim = Readings(qpos, qvel, sensors[:, ends])
         ref = Readings(self.ref.qpos[s0:s1], self.ref.qvel[s0:s1], self.ref.sensors[s0:s1])
         step_cost = p.cost(sim, ref, self.at_key[s0:s1])
-        bad = ~np.all(np.isfinite(state[:, -1]), axis=-1)
-        cost = np.where(bad, np.inf, step_cost.sum(axis=1))
+        if p.config.weights.root_accel:
+            ref_prev = self.ref_qvel0 if s0 == 0 else self.ref.qvel[s0 - 1]
+            step_cost = step_cost + p.config.weights.root_accel * p.cost.accel_error(
+                qvel, beam.qvel[parent, -1], ref.qvel, ref_prev)
+        bad = self._blew_up(state, beam.state[parent, 0])
+        if bad.all():
+            from .sim import SimulationBlowUp
+
+            raise SimulationBlowUp(f"the simulation blew up at t = {s0 / 30:.2f} s in every "
+                                   f"one of {n} candidates; nothing was written")
+        change = np.sum(((new - old) / np.where(p.sigma > 0, p.sigma, 1.0)) ** 2, axis=1)
+        cost = np.where(bad, np.inf, step_cost.sum(axis=1) + p.config.change_cost * change)
         fallen = p.cost.fallen(sim) | bad[:, None]
         keep = np.argsort(cost, kind="stable")[:p.config.kept_states()]
         return _Beam(state[keep, -1], new[keep], parent[keep], cost[keep], qpos[keep],

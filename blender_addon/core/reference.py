@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import UserError
 from .keyframes import Keyframes
 
 REFERENCES = ("slerp", "kinematic")
@@ -49,7 +50,7 @@ def engine_reference(keys: Keyframes, kind: str, model=None, fps: float = 30.0
     if kind == "slerp":
         return None, kind, []
     if kind != "kinematic":
-        raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {kind!r}")
+        raise UserError(f"reference must be one of {', '.join(REFERENCES)}, got {kind!r}")
     result = model.inbetween(keys, out_fps=fps)
     if result.implausible:
         return None, "slerp", [f"learned reference not used: {result.implausible}; followed "
@@ -63,6 +64,6 @@ def dense_reference(keys: Keyframes, kind: str = "slerp", kinematic_model=None,
         return slerp_reference(keys, fps)
     if kind == "kinematic":
         if kinematic_model is None:
-            raise ValueError("a kinematic reference needs a kinematic model")
+            raise UserError("a kinematic reference needs a kinematic model")
         return kinematic_reference(keys, kinematic_model, fps)
-    raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {kind!r}")
+    raise UserError(f"reference must be one of {', '.join(REFERENCES)}, got {kind!r}")

@@ -11,10 +11,11 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
+from .errors import UserError
 from .skeleton import JOINT_NAMES
 
 
-class RigMappingError(ValueError):
+class RigMappingError(UserError):
     """The rig cannot be mapped onto the canonical skeleton; the message lists what is missing."""
 
 

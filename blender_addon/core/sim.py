@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .assist import assist_wrench
+from .errors import UserError
 from .humanoid import FOOT_GEOMS, HINGE_AXES, HumanoidModel
 from .kinematics import QposLayout, hinge_angle
 from .rotations import axis_angle_from_quat, quat_normalize
@@ -45,7 +46,7 @@ class Push:
         d = np.asarray(self.direction, dtype=np.float64)
         n = np.linalg.norm(d)
         if not np.isfinite(n) or n < 1e-9:
-            raise ValueError(f"push on {self.body}: direction {self.direction} has no length")
+            raise UserError(f"push on {self.body}: direction {self.direction} has no length")
         return d / n * self.magnitude_n
 
     def active(self, t_s: float) -> bool:

@@ -25,11 +25,20 @@ def report(obj) -> dict:
 
 
 def test_the_assist_slider_is_drawn_with_its_tooltip_and_limits():
-    bandai_rig(30)
+    obj = bandai_rig(30)
+    obj.physics_inbetween.policy_mode = "DEFAULT"
     assert ("prop", "assist", False) in draw(panel.PIB_PT_main).log
     prop = PIB_PG_settings.bl_rna.properties["assist"]
     assert prop.description.startswith("0 = fully physical")
     assert (prop.hard_min, prop.hard_max, prop.default) == (0.0, 1.0, 0.0)
+
+
+def test_the_planner_is_the_default_and_hides_the_assist_it_does_not_take():
+    obj = bandai_rig(30)
+    assert obj.physics_inbetween.policy_mode == "PLANNER"
+    assert ("prop", "assist", False) not in draw(panel.PIB_PT_main).log
+    with pytest.raises(ValueError, match="the planner is fully physical and takes no assist"):
+        BakeOptions(assist=0.5).check()
 
 
 def test_assist_zero_bakes_exactly_the_default_and_assist_one_changes_and_costs():

@@ -87,6 +87,7 @@ def test_a_missing_policy_file_is_reported(tmp_path):
 
 def test_a_simulation_blow_up_is_reported():
     obj = bandai_rig(30)
+    obj.physics_inbetween.budget = 40  # the planner, the default controller
     push = obj.physics_inbetween.pushes.add()
     push.frame, push.strength_n = 40, 1e6
     bake_fails("blew up")

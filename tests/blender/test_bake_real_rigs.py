@@ -76,6 +76,7 @@ def test_default_bake_leaves_the_original_action_unchanged(rig):
 
 def test_undo_restores_the_scene_before_the_bake():
     obj = bandai_rig(30)
+    obj.physics_inbetween.policy_mode = "TRACKER"
     name, action = obj.name, obj.animation_data.action.name
     before = action_state(obj)
     bpy.ops.ed.undo_push(message="before bake")

@@ -76,6 +76,7 @@ def test_physics_and_kinematic_results_sit_side_by_side_and_revert_to_the_keys()
 
 def test_panel_shows_the_mode_and_hides_the_physics_only_settings():
     obj = bandai_rig(30)
+    obj.physics_inbetween.policy_mode = "TRACKER"  # the planner takes no assist
     main_log = draw(panel.PIB_PT_main).log
     assert ("prop", "mode", False) in main_log and ("prop", "assist", False) in main_log
     assert ("prop", "policy_mode", False) in draw(panel.PIB_PT_policy).log

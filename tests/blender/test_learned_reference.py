@@ -85,22 +85,22 @@ def test_a_policy_trained_on_the_learned_reference_gets_it_unless_the_user_picks
 def test_the_reference_is_built_from_the_keys_the_engine_gets(monkeypatch):
     """Same keys (rig mapping, times) for the reference and the engine; the model's motion is
     what reaches the engine."""
-    import blender_addon.blender.bake as bake_mod
     import blender_addon.core.engine as engine
+    import blender_addon.core.reference as reference
 
     seen = {}
-    real_engine, real_ref = engine.run_inbetween, bake_mod.engine_reference
+    real_engine, real_ref = engine.run_inbetween, reference.engine_reference
 
     def spy_engine(keys, **kw):
         seen["engine_keys"], seen["reference"] = keys, kw["reference"]
         return real_engine(keys, **kw)
 
-    def spy_reference(options, keys, frames, fps, kind):
+    def spy_reference(keys, kind, model=None, fps=30.0):
         seen["reference_keys"] = keys
-        return real_ref(options, keys, frames, fps, kind)
+        return real_ref(keys, kind, model, fps)
 
     monkeypatch.setattr(engine, "run_inbetween", spy_engine)
-    monkeypatch.setattr(bake_mod, "engine_reference", spy_reference)
+    monkeypatch.setattr(reference, "engine_reference", spy_reference)
     obj = reference_rig("KINEMATIC", seconds=2)
     assert bpy.ops.physics_inbetween.bake() == {"FINISHED"}
     keys, ref = seen["engine_keys"], seen["reference"]
@@ -118,6 +118,7 @@ def test_the_reference_is_built_from_the_keys_the_engine_gets(monkeypatch):
 def test_the_policy_panel_offers_the_reference_and_its_model_in_physics_mode_only():
     obj = bandai_rig(30)
     s = obj.physics_inbetween
+    s.policy_mode = "DEFAULT"  # the bundled policy
     log = draw(panel.PIB_PT_policy).log
     assert ("prop", "reference", False) in log and ("prop", "kinematic_path", False) not in log
     assert s.reference == "POLICY" and bake_options(s).reference is None  # the policy's own

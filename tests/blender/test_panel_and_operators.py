@@ -32,10 +32,18 @@ def test_main_panel_shows_the_keys_and_the_bake_button():
 
 
 def test_main_panel_warns_about_key_spacing_naming_the_frames():
-    cmu_rig(30)  # 120 fps: keys every 0.25 s
+    obj = cmu_rig(30)  # 120 fps: keys every 0.25 s
+    obj.physics_inbetween.policy_mode = "DEFAULT"
     warning = [t for t in draw(panel.PIB_PT_main).texts() if "spacing" in t]
     assert warning == ["key spacing differs from the policy's 1 s at frames 31, 61, 91, 121, "
                        "151, 181, 211, 241 and 2 more"]
+
+
+def test_the_planner_warns_only_about_the_spacing_its_learned_reference_was_trained_for():
+    cmu_rig(30)  # 120 fps: keys every 0.25 s; the planner is the default controller
+    warning = [t for t in draw(panel.PIB_PT_main).texts() if "spacing" in t]
+    assert warning == ["learned reference: key spacing differs from the kinematic model's "
+                       "0.5–2 s at frames 31, 61, 91, 121, 151, 181, 211, 241 and 2 more"]
 
 
 def test_mapping_panel_highlights_the_joints_without_a_bone():
@@ -54,6 +62,7 @@ def test_mapping_panel_highlights_the_joints_without_a_bone():
 
 def test_report_panel_lists_errors_per_key_and_the_fall_frames():
     obj = bandai_rig(30)
+    obj.physics_inbetween.policy_mode = "TRACKER"  # it falls: the report shows where
     assert not panel.PIB_PT_report.poll(bpy.context)
     bpy.ops.physics_inbetween.bake()
     assert panel.PIB_PT_report.poll(bpy.context)
@@ -83,7 +92,7 @@ def test_operator_polls_say_why_they_are_unavailable():
     bpy.ops.object.armature_add()
     assert not ops.bake.poll() and ops.detect_mapping.poll() and ops.add_push.poll()
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
-    bandai_rig(30)
+    bandai_rig(30).physics_inbetween.policy_mode = "TRACKER"
     assert ops.bake.poll() and not ops.revert.poll()
     ops.bake()
     assert ops.revert.poll()
@@ -96,6 +105,7 @@ def test_revert_and_in_place_bakes_keep_the_keys():
     original = obj.animation_data.action
     before = action_state(obj)
     obj.physics_inbetween.use_in_place = True
+    obj.physics_inbetween.policy_mode = "TRACKER"
     bpy.ops.physics_inbetween.bake()
     assert obj.animation_data.action == original and action_state(obj) != before
     backup = obj.physics_inbetween.source_action
@@ -118,6 +128,7 @@ def test_mapping_presets_save_load_and_drive_the_bake(tmp_path):
     assert not obj.physics_inbetween.mapping
     assert bpy.ops.physics_inbetween.load_mapping(filepath=str(path)) == {"FINISHED"}
     assert mapping_dict(obj.physics_inbetween)["Spine"] == "Spine"
+    obj.physics_inbetween.policy_mode = "TRACKER"
     bpy.ops.physics_inbetween.bake()
     assert json.loads(obj.physics_inbetween.report_json)["preset"] == "custom"
     bad = tmp_path / "bad.json"

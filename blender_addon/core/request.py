@@ -1,0 +1,206 @@
+"""One in-between request, one run: what the CLI, the batch script and the panel all call.
+
+``InbetweenRequest`` is everything a physics in-between is asked to do, in core types (keys on
+the canonical skeleton, pushes in seconds and canonical axes). ``run`` chooses the controller,
+loads the policy or the kinematic model, builds the reference, the pushes and the warnings, and
+drives the engine: the only place that makes those choices. The surfaces only convert their
+own input into a request and the result back.
+No bpy or torch here; onnxruntime and mujoco are imported when a run needs them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+from .key_spacing import key_spacing
+from .keyframes import Keyframes
+from .sim import Push, random_pushes
+
+CONTROLLERS = ("planner", "policy", "tracker")
+"""planner: the sampling planner (fully physical, the default); policy: the ONNX policy (fast);
+tracker: PD servos on the reference (no learning, no balance: a baseline)."""
+MIN_BUDGET = 20
+
+
+@dataclass(frozen=True)
+class RandomPushes:
+    """Random horizontal chest pushes: one every ``interval_s`` (uniform), ``magnitude_n``."""
+
+    seed: int = 0
+    interval_s: tuple[float, float] = (2.0, 4.0)
+    magnitude_n: tuple[float, float] = (150.0, 300.0)
+    duration_s: float = 0.2
+
+
+@dataclass(frozen=True)
+class InbetweenRequest:
+    keys: Keyframes
+    """The keys on the canonical skeleton (times in seconds)."""
+    controller: str = "planner"
+    """One of ``CONTROLLERS``."""
+    policy_file: str | None = None
+    """The policy for ``controller="policy"``; None: the bundled ``assets/policy.onnx``."""
+    reference: str | None = None
+    """"slerp", "kinematic", or None: what the controller was built for (the planner and the
+    bundled policy: the learned kinematic motion; the key tracker: the slerp)."""
+    kinematic_model_file: str | None = None
+    """The learned reference's model; None: the bundled ``assets/kinematic.onnx``."""
+    assist: float = 0.0
+    """Pelvis assist 0-1 for the policy and the key tracker; the planner takes none."""
+    pushes: tuple[Push, ...] = ()
+    random_pushes: RandomPushes | None = None
+    seed: int = 0
+    """Draws the planner's samples; combined with the random pushes' seed."""
+    budget: int | None = None
+    """The planner's samples per 0.1 s segment; None: ``planner.DEFAULT_SAMPLES``."""
+    out_fps: float = 30.0
+    key_frames: tuple[float, ...] | None = None
+    """The user's frame number of each key (for messages); None: times × ``out_fps``."""
+    frame_rate: float | None = None
+    """Frames per second of ``key_frames``; None: ``out_fps``."""
+
+    def check(self) -> None:
+        """Raise ``ValueError`` on anything no run accepts, before anything is loaded."""
+        if self.controller not in CONTROLLERS:
+            raise UserError(f"controller {self.controller!r} is not one of "
+                             f"{', '.join(CONTROLLERS)}")
+        if not (np.isfinite(self.assist) and 0.0 <= self.assist <= 1.0):
+            raise UserError(f"assist must be between 0 and 1, got {self.assist:g}")
+        if self.controller == "planner" and self.assist > 0.0:
+            raise UserError("the planner is fully physical and takes no assist; use the policy "
+                             "or the key tracker for an assisted bake")
+        if self.budget is not None and (self.controller != "planner" or self.budget < MIN_BUDGET):
+            raise UserError(f"a budget (samples per segment, at least {MIN_BUDGET}) applies to "
+                             f"the planner only, got {self.budget} for the {self.controller}")
+        if self.reference not in (None, "slerp", "kinematic"):
+            raise UserError(f"reference {self.reference!r} is not one of slerp, kinematic")
+        if self.policy_file is not None and self.controller != "policy":
+            raise UserError("a policy file applies to the policy controller only")
+
+    def frames(self) -> np.ndarray:
+        if self.key_frames is not None:
+            return np.asarray(self.key_frames, dtype=np.float64)
+        return np.round((self.keys.times_s - self.keys.times_s[0]) * self.out_fps)
+
+    def fps(self) -> float:
+        return float(self.frame_rate or self.out_fps)
+
+
+@dataclass
+class Plan:
+    """What ``prepare`` chose: the controller and everything fed to the engine."""
+
+    controller: object
+    humanoid: object
+    reference: Keyframes | None
+    reference_kind: str
+    pushes: list[Push]
+    warnings: list[str] = field(default_factory=list)
+    policy_summary: str = ""
+
+
+def load_controller(request: InbetweenRequest):
+    """(controller, humanoid, PolicySpec or None) for the request (raises PolicyError)."""
+    from .controllers import KeyTracker
+    from .defaults import default_humanoid
+
+    humanoid = default_humanoid()
+    if request.controller == "tracker":
+        return KeyTracker(), humanoid, None
+    if request.controller == "planner":
+        from .planner import PlannerConfig, SamplingPlanner
+
+        config = PlannerConfig() if request.budget is None else PlannerConfig(
+            samples=int(request.budget))
+        return SamplingPlanner(humanoid, config), humanoid, None
+    policy = load_policy(request.policy_file, humanoid)
+    return policy, humanoid, policy.spec
+
+
+def load_policy(path: str | None, humanoid=None):
+    """The ``OnnxPolicy`` at ``path`` (None: the bundled one), checked against this build's
+    contract (raises PolicyError)."""
+    from .contract import PolicyError
+    from .controllers import OnnxPolicy
+    from .defaults import DEFAULT_POLICY_FILE, default_humanoid, expected_spec
+
+    if not path and path is not None:
+        raise PolicyError("no policy file chosen")
+    file = Path(path) if path else DEFAULT_POLICY_FILE
+    if path is None and not file.is_file():
+        raise PolicyError(f"the policy controller needs a policy file: the bundled {file} is "
+                          "missing; give one, or use the planner")
+    return OnnxPolicy(file, expected_spec(humanoid or default_humanoid()))
+
+
+def load_kinematic_model(path: str | None, purpose: str = "the learned reference"):
+    from . import kinematic_model as km
+
+    if path is None:
+        if not km.DEFAULT_KINEMATIC_FILE.is_file():
+            raise km.KinematicModelError(
+                f"{purpose} needs a model file: the bundled {km.DEFAULT_KINEMATIC_FILE} is "
+                "missing; choose a kinematic model file")
+        return km.KinematicModel(km.DEFAULT_KINEMATIC_FILE)
+    return km.KinematicModel(Path(path))
+
+
+def request_pushes(request: InbetweenRequest) -> list[Push]:
+    """The authored pushes plus the random ones (seeded by both seeds, independently)."""
+    pushes = list(request.pushes)
+    rp = request.random_pushes
+    if rp is not None:
+        if min(rp.interval_s) <= 0 or min(rp.magnitude_n) < 0 or rp.duration_s <= 0:
+            raise UserError("random pushes: interval and duration must be > 0, strength ≥ 0")
+        seed = int(np.random.SeedSequence([rp.seed, request.seed]).generate_state(1)[0])
+        pushes += random_pushes(seed, request.keys.duration_s, interval_s=rp.interval_s,
+                                magnitude_n=rp.magnitude_n, push_s=rp.duration_s)
+    return pushes
+
+
+def prepare(request: InbetweenRequest) -> Plan:
+    """Load and choose everything the run needs; raises the user errors of ``core.errors``."""
+    from . import reference as ref
+
+    request.check()
+    controller, humanoid, spec = load_controller(request)
+    kind = request.reference or ref.preferred_reference(controller)
+    warnings: list[str] = []
+    reference = None
+    if kind == "kinematic":
+        model = load_kinematic_model(request.kinematic_model_file)
+        spacing = key_spacing(request.frames(), request.fps(), tuple(model.spec.key_interval_s),
+                              "kinematic model")
+        if spacing.warning():
+            warnings.append(f"learned reference: {spacing.warning()}")
+        reference, kind, notes = ref.engine_reference(request.keys, kind, model)
+        warnings += notes
+    if spec is not None and getattr(controller, "observation", None) == "keys":
+        spacing = key_spacing(request.frames(), request.fps(), tuple(spec.key_interval_s))
+        warnings += [spacing.warning()] if spacing.warning() else []
+    summary = spec.summary() if spec is not None else controller.name
+    return Plan(controller, humanoid, reference, kind, request_pushes(request), warnings,
+                summary)
+
+
+def run(request: InbetweenRequest) -> Iterator[float | object]:
+    """Yield progress in [0, 1], then the engine's ``InbetweenResult`` (its report names the
+    reference followed and carries the warnings)."""
+    from .engine import InbetweenResult, run_inbetween
+
+    plan = prepare(request)
+    frames = np.round(request.frames()).astype(int)
+    for item in run_inbetween(request.keys, controller=plan.controller, humanoid=plan.humanoid,
+                              pushes=plan.pushes, seed=request.seed, out_fps=request.out_fps,
+                              assist=float(request.assist), key_frames=frames,
+                              reference=plan.reference):
+        if isinstance(item, InbetweenResult):
+            item.report.extra.update(
+                reference=plan.reference_kind, warnings=plan.warnings, policy=plan.policy_summary,
+                observation=getattr(plan.controller, "observation", None))
+        yield item
