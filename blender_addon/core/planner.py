@@ -139,6 +139,10 @@ class SamplingPlanner:
         self.config = config
         xml, self.sensors = planner_xml(humanoid)
         self.model = mujoco.MjModel.from_xml_string(xml)
+        # Each segment starts from a saved state, which carries no solver warm start; with the
+        # warm start off everywhere, the committed chain is exactly one continuous simulation
+        # of its controls (``PlanResult.ctrl``) from the start state.
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_WARMSTART)
         self.layout = QposLayout.of(humanoid, self.model)
         self.actuators = ActuatorLayout.of(humanoid)
         self.substeps = humanoid.config.physics_hz // 30

@@ -1,0 +1,134 @@
+"""The sampling planner: physical, deterministic, on its feet where PD alone falls, pushable.
+
+Short clips and small budgets keep these to seconds; the figures of whole clips at the default
+budget come from ``scripts/planner_eval.py`` (the results page).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pytest
+from fixture_paths import BANDAI_10S
+
+from blender_addon.core.clip import load_bvh_clip
+from blender_addon.core.defaults import CONTROL_HZ, default_humanoid
+from blender_addon.core.engine import inbetween
+from blender_addon.core.errors import UserError
+from blender_addon.core.keyframes import keys_every
+from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
+from blender_addon.core.planner import PlannerConfig, SamplingPlanner
+from blender_addon.core.reference import engine_reference
+from blender_addon.core.request import InbetweenRequest, run
+from blender_addon.core.sim import Push, SimulationBlowUp
+
+
+def _keys(seconds: int):
+    clip = load_bvh_clip(BANDAI_10S).clip  # a held-out style (elderly) in the style split
+    n = seconds * 30 + 1
+    return keys_every(replace(clip, root_pos_m=clip.root_pos_m[:n],
+                              local_quat_wxyz=clip.local_quat_wxyz[:n]), 1.0)
+
+
+@pytest.fixture(scope="module")
+def walk_2s():
+    keys = _keys(2)
+    reference, kind, _ = engine_reference(keys, "kinematic", KinematicModel(DEFAULT_KINEMATIC_FILE))
+    assert kind == "kinematic"
+    return keys, reference
+
+
+def _plan(walk, samples=30, threads=None, seed=0, pushes=None):
+    keys, reference = walk
+    planner = SamplingPlanner(default_humanoid(), PlannerConfig(samples=samples, threads=threads))
+    return inbetween(keys, controller=planner, humanoid=default_humanoid(), reference=reference,
+                     seed=seed, pushes=pushes)
+
+
+def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threads(walk_2s):
+    one = _plan(walk_2s, threads=1).sim_clip
+    two = _plan(walk_2s, threads=2).sim_clip
+    other = _plan(walk_2s, threads=2, seed=1).sim_clip
+    np.testing.assert_array_equal(one.root_pos_m, two.root_pos_m)
+    np.testing.assert_array_equal(one.local_quat_wxyz, two.local_quat_wxyz)
+    assert not np.array_equal(one.root_pos_m, other.root_pos_m)
+
+
+def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s):
+    keys, reference = walk_2s
+    humanoid = default_humanoid()
+    planner = SamplingPlanner(humanoid, PlannerConfig(samples=30))
+    steps = int(round(keys.duration_s * CONTROL_HZ))
+    from blender_addon.core.features import reference_qpos_qvel
+    from blender_addon.core.reference import slerp_reference  # noqa: F401  (the engine's own)
+    from blender_addon.core.sim import BatchSim
+
+    sim = BatchSim(humanoid, 1, threads=1)
+    root, rot = reference.root_pos_m[:steps + 2], reference.local_quat_wxyz[:steps + 2]
+    qpos, qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
+    base = sim.actuators.ctrl_from_pose(rot[1:steps + 1])
+    sim.close()
+    *_, plan = planner.plan(qpos[0], qvel[0], base, qpos[1:steps + 1], qvel[1:steps + 1],
+                            np.array([29, 59]))
+    start = planner.start_state(qpos[0], qvel[0])
+    state, _ = mujoco.rollout.rollout(planner.model, mujoco.MjData(planner.model), start[None],
+                                      plan.ctrl[None])
+    replayed = state[0, planner.substeps - 1::planner.substeps, 1:1 + planner.model.nq]
+    assert plan.ctrl.shape[0] == steps * planner.substeps
+    np.testing.assert_array_equal(replayed, plan.qpos[1:])
+
+
+def test_the_planner_stays_up_where_pd_on_the_same_reference_falls():
+    keys = _keys(3)
+    reference, _, _ = engine_reference(keys, "kinematic", KinematicModel(DEFAULT_KINEMATIC_FILE))
+    from blender_addon.core.controllers import KeyTracker
+
+    tracker = KeyTracker()
+    tracker.velocity_lead_s = SamplingPlanner.velocity_lead_s  # the planner's own base targets
+    pd = inbetween(keys, controller=tracker, humanoid=default_humanoid(), reference=reference)
+    assert pd.report.fell
+    planned = _plan((keys, reference), samples=200)
+    assert not planned.report.fell
+    assert planned.report.to_dict()["mean_key_mpjpe_m"] < 0.25
+    stats = planned.report.to_dict()["planner"]
+    assert stats["samples"] >= 100 * stats["segments"]
+    assert stats["physics_steps"] == stats["samples"] * 3 * 8 or stats["redone_segments"] or \
+        stats["backtracks"]
+
+
+def test_a_push_moves_the_planned_character(walk_2s):
+    calm = _plan(walk_2s).sim_clip.root_pos_m
+    push = [Push("Hips", 0.5, 0.2, (0.0, 1.0, 0.0), 300.0)]
+    pushed = _plan(walk_2s, pushes=push).sim_clip.root_pos_m
+    after = int(0.8 * CONTROL_HZ)  # 0.3 s after the push began
+    moved = pushed[after, :2] - calm[after, :2]
+    assert moved[1] > 0.03  # along the push, by centimetres
+
+
+def test_every_candidate_blowing_up_is_a_simulation_blow_up(walk_2s):
+    with pytest.raises(SimulationBlowUp, match="every one of"):
+        _plan(walk_2s, pushes=[Push("Chest", 0.4, 0.2, (1.0, 0.0, 0.0), 1e7)])
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(assist=0.5), "the planner is fully physical"),
+    (dict(budget=5), "at least 20"),
+    (dict(controller="tracker", budget=100), "applies to the planner only"),
+    (dict(policy_file="x.onnx"), "policy controller only"),
+    (dict(controller="teleport"), "not one of planner, policy, tracker"),
+])
+def test_a_request_the_planner_cannot_take_is_refused_before_anything_runs(walk_2s, kwargs,
+                                                                           message):
+    with pytest.raises(UserError, match=message):
+        next(run(InbetweenRequest(walk_2s[0], **kwargs)))
+
+
+def test_the_request_plans_by_default_on_the_learned_reference(walk_2s):
+    *_, result = run(InbetweenRequest(walk_2s[0], budget=30))
+    report = result.report.to_dict()
+    assert report["controller"] == SamplingPlanner.name
+    assert report["reference"] == "kinematic"
+    assert report["planner"]["samples_per_segment"] == 30
+    assert report["planner"]["kept_states"] == 3
