@@ -37,7 +37,8 @@ def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
     clip = load_bvh_clip(path).clip
     if seconds is not None:
         n = min(clip.num_frames, int(round(seconds * clip.fps)) + 1)
-        clip = replace(clip, root_pos_m=clip.root_pos_m[:n], local_quat_wxyz=clip.local_quat_wxyz[:n])
+        clip = replace(clip, root_pos_m=clip.root_pos_m[:n],
+                       local_quat_wxyz=clip.local_quat_wxyz[:n])
     keys = keys_every(clip, 1.0)
     humanoid = default_humanoid()
     reference, kind, _ = engine_reference(keys, "kinematic", model)

@@ -58,6 +58,7 @@ def physics_summary(report: dict, first_frame: float, fps: float, reference: str
         "feasibility": feasibility,
         "unreached_key_frames": [f["end_frame"] for f in feasibility if not f["reached"]],
         "infeasible_key_frames": list(report["infeasible_key_frames"]),
+        "planner": dict(report["planner"]) if "planner" in report else None,
     }
 
 
@@ -86,6 +87,12 @@ def reference_line(summary: dict) -> str:
     text = f"reference: {REFERENCE_TEXT.get(ref, ref)}"
     return text if summary.get("reference_followed", True) else (
         text + " (not used: the policy sees the keys only)")
+
+
+def planner_line(summary: dict) -> str:
+    p = summary["planner"]
+    return (f"planner: {p['samples_per_segment']} samples, {p['kept_states']} kept per 0.1 s; "
+            f"{p['backtracks']} backtracks; {p['physics_steps'] / 1e6:.2f} M physics steps")
 
 
 def assist_line(summary: dict) -> str:
@@ -131,7 +138,10 @@ def report_lines(summary: dict, width: int = 60) -> list[Line]:
     out.append(Line(reference_line(summary)))
     out += [Line(w, True, "ERROR") for w in _wrapped(summary.get("reference_warnings", []),
                                                       width)]
-    out.append(Line(assist_line(summary), icon="FORCE_FORCE"))
+    if summary.get("planner"):
+        out.append(Line(planner_line(summary), icon="TIME"))
+    else:
+        out.append(Line(assist_line(summary), icon="FORCE_FORCE"))
     if summary["unreached_key_frames"]:
         out.append(Line(f"keys not reached: frames {_frames(summary['unreached_key_frames'])}",
                         True, "ERROR"))

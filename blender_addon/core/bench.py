@@ -75,6 +75,69 @@ def inbetween_10s_seconds() -> float:
     return float(best)
 
 
+def rollout_us_per_step(samples: int, threads: int, trials: int = 3) -> float:
+    """µs per physics step of one ``mujoco.rollout`` call of the planner's shape (``samples``
+    candidates of one 0.1 s segment from a standing state): this machine's limit for it."""
+    import mujoco
+    from mujoco import rollout
+
+    from .planner import SamplingPlanner
+
+    planner = SamplingPlanner(default_humanoid())
+    sim = BatchSim(default_humanoid(), 1, threads=1)
+    qpos, ctrl = _standing(sim)
+    sim.close()
+    start = planner.start_state(qpos, np.zeros(planner.model.nv))
+    nstep = 3 * planner.substeps
+    controls = np.tile(ctrl, (samples, nstep, 1))
+    datas = [mujoco.MjData(planner.model) for _ in range(threads)]
+    pool = rollout.Rollout(nthread=threads) if threads > 1 else None
+    best = np.inf
+    try:
+        for _ in range(trials):
+            t0 = time.perf_counter()
+            if pool is not None:
+                pool.rollout(planner.model, datas, np.tile(start, (samples, 1)), controls)
+            else:
+                rollout.rollout(planner.model, datas[0], np.tile(start, (samples, 1)), controls)
+            best = min(best, time.perf_counter() - t0)
+    finally:
+        if pool is not None:
+            pool.close()
+    return best / (samples * nstep) * 1e6
+
+
+def planner_figures(motion_s: float = 3.0) -> dict:
+    """The planner at its default budget on the first ``motion_s`` of the demo clip (keys every
+    1 s, the learned reference): physics steps and wall seconds per second of motion, and its
+    rate as a share of the raw rollout rate of the same shape."""
+    from .clip import load_bvh_clip
+    from .keyframes import keys_every
+    from .request import InbetweenRequest, run
+
+    clip = load_bvh_clip(DEMO_CLIP).clip
+    n = int(round(motion_s * clip.fps)) + 1
+    clip = clip.__class__(clip.root_pos_m[:n], clip.local_quat_wxyz[:n], clip.fps,
+                          clip.skeleton, clip.name)
+    keys = keys_every(clip, 1.0)
+    t0 = time.perf_counter()
+    *_, result = run(InbetweenRequest(keys))
+    wall = time.perf_counter() - t0
+    stats = result.report.to_dict()["planner"]
+    raw = rollout_us_per_step(stats["samples_per_segment"], 2)
+    us = wall / stats["physics_steps"] * 1e6
+    return {"planner_samples_per_segment": stats["samples_per_segment"],
+            "planner_physics_steps_per_motion_s": round(stats["physics_steps"] / keys.duration_s),
+            "planner_wall_s_per_motion_s": round(wall / keys.duration_s, 3),
+            "planner_wall_s_10s_clip_estimate": round(10.0 * wall / keys.duration_s, 1),
+            "planner_us_per_physics_step": round(us, 2),
+            "rollout_us_per_physics_step_2threads": round(raw, 2),
+            "rollout_us_per_physics_step_1thread": round(
+                rollout_us_per_step(stats["samples_per_segment"], 1), 2),
+            "planner_share_of_rollout_rate": round(raw / us, 3),
+            "planner_backtracks": stats["backtracks"]}
+
+
 def run_bench(seconds: float = 2.0) -> dict:
     out: dict = {"physics_hz": default_humanoid().config.physics_hz, "control_hz": 30,
                  "us_per_physics_step": round(physics_step_us(seconds), 2)}
@@ -85,4 +148,5 @@ def run_bench(seconds: float = 2.0) -> dict:
     one, two = (out[f"control_steps_per_s_64chars_{t}threads"] for t in (1, 2))
     out["speedup_64chars_2_vs_1_threads"] = round(two / one, 3)
     out["seconds_to_inbetween_10s_clip_key_tracker"] = round(inbetween_10s_seconds(), 3)
+    out.update(planner_figures())
     return out

@@ -133,8 +133,9 @@ class SamplingPlanner:
         import mujoco
 
         from .kinematics import QposLayout
-        from .sim import ActuatorLayout
+        from .sim import ActuatorLayout, quiet_mujoco_log
 
+        quiet_mujoco_log()
         self._mj = mujoco
         self.config = config
         xml, self.sensors = planner_xml(humanoid)

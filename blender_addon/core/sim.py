@@ -12,6 +12,7 @@ No bpy or torch here.
 
 from __future__ import annotations
 
+import logging
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -26,6 +27,15 @@ from .rotations import axis_angle_from_quat, quat_normalize
 from .skeleton import JOINT_INDEX, JOINT_NAMES
 
 MAX_SPEED = 200.0  # rad/s or m/s: any dof faster than this is a blow-up, not motion
+_LOG = logging.getLogger("physics_inbetween.mujoco")
+
+
+def quiet_mujoco_log() -> None:
+    """Send MuJoCo's warnings to Python logging: its default handler appends them to
+    MUJOCO_LOG.TXT in the user's working folder. Blow-ups are caught by the checks here."""
+    import mujoco
+
+    mujoco.set_mju_user_warning(_LOG.warning)
 
 
 class SimulationBlowUp(RuntimeError):
@@ -118,6 +128,7 @@ class BatchSim:
                  threads: int | None = None):
         import mujoco
 
+        quiet_mujoco_log()
         self._mj = mujoco
         self.humanoid = humanoid
         self.model = humanoid.compile()

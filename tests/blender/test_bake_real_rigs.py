@@ -7,14 +7,16 @@ import json
 import bpy
 import numpy as np
 import pytest
+from layout_stub import draw
 from rigs import BANDAI_WALK, action_state, bandai_rig, cmu_rig, dense_values
 
-from blender_addon.blender import action_io
+from blender_addon.blender import action_io, panel, props
 from blender_addon.blender.bake import bake
 from blender_addon.blender.bake_logic import canonical_pose, keyframes_from_samples, map_rig
 from blender_addon.blender.bake_options import BakeOptions, RandomPushSpec
 from blender_addon.blender.rig_read import armature_rest, pose_samples
 from blender_addon.core.clip import load_bvh_clip
+from blender_addon.core.engine import Cancelled
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.retarget import rotation_error_deg
 from blender_addon.core.skeleton import JOINT_INDEX
@@ -114,3 +116,22 @@ def test_written_keys_read_back_as_the_simulated_motion(rig):
     root, local = canonical_pose(mapped, back)
     assert rotation_error_deg(local, res.local_quat_wxyz).max() < 0.05  # float32 curves
     assert np.abs(root - res.root_pos_m).max() < 1e-3
+
+
+def test_a_planner_bake_reports_its_search_and_a_cancel_changes_nothing():
+    obj = bandai_rig(30)
+    s = obj.physics_inbetween
+    s.use_frame_range, s.frame_start, s.frame_end = True, 1, 61  # 2 s: 20 segments
+    s.budget = 40
+    before = action_state(obj)
+    with pytest.raises(Cancelled):
+        bake(bpy.context.scene, obj, props.bake_options(s), cancel=lambda: True)
+    assert action_state(obj) == before and not s.report_json
+    seen = []
+    res = bake(bpy.context.scene, obj, props.bake_options(s), progress=seen.append)
+    assert len(seen) >= 20 and seen[-1] <= 0.95
+    planner = res.summary["planner"]
+    assert planner["samples_per_segment"] == 40 and planner["segments"] == 20
+    assert res.summary["reference"] == "kinematic"
+    texts = draw(panel.PIB_PT_report).texts()
+    assert any(t.startswith("planner: 40 samples, 4 kept") for t in texts)

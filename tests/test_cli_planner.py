@@ -1,0 +1,108 @@
+"""The command line with the planner (the physics default): its report, its refusals, exit codes
+for a blow-up and a bug, and nothing written when anything fails."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from fixture_paths import BANDAI_10S
+
+from blender_addon.cli import main
+from blender_addon.core.bvh import read_bvh, write_bvh
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def clip_2s(tmp_path_factory) -> Path:
+    """The first 2 s of a held-out-style walk, as a BVH file."""
+    motion = read_bvh(BANDAI_10S)
+    short = motion.__class__(motion.joints, motion.frame_time_s, motion.channel_values[:61])
+    path = tmp_path_factory.mktemp("clips") / "walk_2s.bvh"
+    write_bvh(short, path)
+    return path
+
+
+def test_the_planner_is_the_default_and_reports_its_search(clip_2s, tmp_path, capsys):
+    out, report = tmp_path / "o.bvh", tmp_path / "r.json"
+    assert main(["inbetween", str(clip_2s), "--out", str(out), "--report", str(report),
+                 "--budget", "40"]) == 0
+    rep = json.loads(report.read_text())
+    assert rep["controller"].startswith("planner") and rep["reference"] == "kinematic"
+    planner = rep["planner"]
+    assert planner["samples_per_segment"] == 40 and planner["kept_states"] == 4
+    assert planner["segments"] == 20 and planner["physics_steps"] >= 40 * 20 * 24
+    assert read_bvh(out).num_frames == 61
+    assert "planner (sampling, physical) (kinematic reference)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--assist", "0.5"], "the planner is fully physical"),
+    (["--budget", "3"], "at least 20"),
+    (["--controller", "tracker", "--budget", "50"], "applies to the planner only"),
+    (["--controller", "policy", "--policy", "none"], "contradicts"),
+])
+def test_options_the_planner_cannot_take_exit_2_and_write_nothing(clip_2s, tmp_path, capsys,
+                                                                  extra, needle):
+    out = tmp_path / "o.bvh"
+    assert main(["inbetween", str(clip_2s), "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_blow_up_exits_3_and_writes_nothing(clip_2s, tmp_path, capsys):
+    out, report = tmp_path / "o.bvh", tmp_path / "r.json"
+    assert main(["inbetween", str(clip_2s), "--out", str(out), "--report", str(report),
+                 "--budget", "20", "--push", "0.5:Chest:1,0,0:10000000"]) == 3
+    assert "blew up" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_report_into_a_missing_folder_fails_before_the_run_and_leaves_no_output(
+        clip_2s, tmp_path, capsys):
+    out = tmp_path / "o.bvh"
+    assert main(["inbetween", str(clip_2s), "--out", str(out), "--controller", "tracker",
+                 "--report", str(tmp_path / "nowhere" / "r.json")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_bug_is_a_traceback_and_exit_1_not_bad_input(clip_2s, tmp_path):
+    """A ValueError from inside the run (here: numpy, planted) is no user error."""
+    code = (
+        "import sys, numpy as np\n"
+        "import blender_addon.core.engine as engine\n"
+        "def broken(*a, **k):\n"
+        "    np.zeros(2).reshape(3)\n"
+        "engine.run_inbetween = broken\n"
+        "from blender_addon.cli import main\n"
+        f"sys.exit(main(['inbetween', {str(clip_2s)!r}, '--out', {str(tmp_path / 'o.bvh')!r},"
+        " '--controller', 'tracker']))\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 1
+    assert "Traceback" in done.stderr and "cannot reshape" in done.stderr
+    assert not (tmp_path / "o.bvh").exists()
+
+
+def test_mujoco_leaves_no_log_in_the_working_folder(clip_2s, tmp_path):
+    done = subprocess.run([sys.executable, "-m", "blender_addon", "inbetween", str(clip_2s),
+                           "--out", str(tmp_path / "o.bvh"), "--budget", "20", "--push",
+                           "0.5:Chest:1,0,0:10000000"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300, env={"PYTHONPATH": str(ROOT)})
+    assert done.returncode == 3, done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_bench_reports_the_planner_beside_the_raw_rollout_rate(capsys):
+    assert main(["bench", "--json", "--seconds", "0.3"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    samples = figures["planner_samples_per_segment"]
+    assert figures["planner_physics_steps_per_motion_s"] >= samples * 240
+    assert 0.05 < figures["planner_share_of_rollout_rate"] < 1.5
+    assert figures["rollout_us_per_physics_step_2threads"] > 0
