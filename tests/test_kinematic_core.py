@@ -32,6 +32,10 @@ from blender_addon.core.kinematics import forward_kinematics
 from blender_addon.core.rotations import quat_from_yaw, quat_mul, quat_rotate
 
 TINY = DATA / "kinematic" / "tiny_kinematic.onnx"
+# trained on trainer/splits/style_split.json's training set (issue 13), not shipped
+STYLE_CANDIDATE = (Path(__file__).resolve().parents[1] / "trainer" / "kinematic" / "candidates"
+                   / "kinematic_style.onnx")
+HELD_OUT_STYLE_WALKS = sorted((DATA / "bandai").glob("dataset-2_walk_elderly_*.bvh"))
 shipped = pytest.mark.skipif(not DEFAULT_KINEMATIC_FILE.is_file(),
                              reason="no shipped kinematic model yet")
 
@@ -185,14 +189,31 @@ def test_shipped_model_in_betweens_ten_seconds_in_under_0_2_s(ten_s):
     assert time.perf_counter() - t0 < 0.2 and res.clip.num_frames == 301
 
 
-@shipped
-def test_shipped_model_is_closer_to_the_mocap_than_slerp_on_a_fixture_walk(ten_s):
-    keys = keys_every(ten_s.clip, 1.0)
-    res = KinematicModel(DEFAULT_KINEMATIC_FILE).inbetween(keys)
+def _errors_vs_mocap(model: KinematicModel, clip) -> tuple[float, float]:
+    """Mean global joint position error (m) of the model and of slerp, keys every 1 s."""
+    keys = keys_every(clip, 1.0)
+    res = model.inbetween(keys)
     n = res.clip.num_frames
-    _, truth = forward_kinematics(keys.skeleton, ten_s.clip.root_pos_m[:n],
-                                  ten_s.clip.local_quat_wxyz[:n])
-    _, model = forward_kinematics(keys.skeleton, res.clip.root_pos_m, res.clip.local_quat_wxyz)
+    _, truth = forward_kinematics(keys.skeleton, clip.root_pos_m[:n], clip.local_quat_wxyz[:n])
+    _, pred = forward_kinematics(keys.skeleton, res.clip.root_pos_m, res.clip.local_quat_wxyz)
     _, slerp = forward_kinematics(keys.skeleton, *keys.interpolate(np.arange(n) / 30.0))
-    err = lambda p: np.linalg.norm(p - truth, axis=-1).mean()  # noqa: E731
-    assert err(model) < 0.7 * err(slerp)
+    err = lambda p: float(np.linalg.norm(p - truth, axis=-1).mean())  # noqa: E731
+    return err(pred), err(slerp)
+
+
+@shipped
+def test_shipped_model_fits_a_walk_of_its_own_training_set(ten_s):
+    """Fitting only: the shipped model was trained on the old split, whose training set holds
+    this clip (and every fixture clip; tests/data/bandai/README.md). It says nothing about
+    motion the model never saw; the test below does."""
+    model, slerp = _errors_vs_mocap(KinematicModel(DEFAULT_KINEMATIC_FILE), ten_s.clip)
+    assert model < 0.7 * slerp
+
+
+@pytest.mark.skipif(not STYLE_CANDIDATE.is_file(), reason="no style-split candidate model")
+@pytest.mark.parametrize("path", HELD_OUT_STYLE_WALKS, ids=lambda p: p.stem)
+def test_a_model_trained_without_the_elderly_style_beats_slerp_on_its_walks(path):
+    """Generalisation: the candidate was trained on the style split's training set, which has
+    no clip of the elderly style (held out whole, with masculine); keys every 1 s."""
+    model, slerp = _errors_vs_mocap(KinematicModel(STYLE_CANDIDATE), load_bvh_clip(path).clip)
+    assert model < 0.7 * slerp
