@@ -1,7 +1,8 @@
 """A contact sheet of a physics bake: the mocap (every frame) above the bake of its sparse keys.
 
     .venv-test/bin/python scripts/contact_sheet.py CLIP.bvh --out docs/contact_sheet.png \\
-        [--policy FILE|none] [--interval 1.0] [--assist 0] [--every 0.5] [--seconds 6] \\
+        [--controller planner|policy|tracker] [--budget N] [--policy FILE|none] \\
+        [--interval 1.0] [--assist 0] [--every 0.5] [--seconds 0 (whole clip)] \\
         [--samples 8] [--size 240x320]
 
 Runs with the bpy module (or ``blender -b --python scripts/contact_sheet.py -- ARGS``). From an
@@ -503,8 +504,11 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="contact_sheet.py", description=__doc__.split("\n")[0])
     p.add_argument("clip", type=Path, help="the BVH clip")
     p.add_argument("--out", type=Path, required=True, help="the PNG to write")
-    p.add_argument("--policy", default=None, help="ONNX policy; default: the bundled one if "
-                   "there is one, else the non-learned key tracker; 'none': the key tracker")
+    p.add_argument("--controller", choices=("planner", "policy", "tracker"), default="planner",
+                   help="what drives the body (planner, the physics default)")
+    p.add_argument("--budget", type=int, default=None, help="planner: samples per 0.1 s")
+    p.add_argument("--policy", default=None, help="ONNX policy for --controller policy; "
+                   "default: the bundled one")
     p.add_argument("--interval", type=float, default=1.0, help="seconds between keys (1)")
     p.add_argument("--save-blend", type=Path, default=None, metavar="FILE",
                    help="also save the scene (the bake assigned, the keyed and mocap actions "
@@ -512,7 +516,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--assist", type=float, default=0.0, help="pelvis assist 0..1 (0: fully "
                    "physical)")
     p.add_argument("--every", type=float, default=0.5, help="seconds between tiles (0.5)")
-    p.add_argument("--seconds", type=float, default=6.0, help="seconds shown (6)")
+    p.add_argument("--seconds", type=float, default=0.0,
+                   help="seconds shown (0, the default: the whole clip)")
     p.add_argument("--samples", type=int, default=8, help="Cycles samples per tile (8)")
     p.add_argument("--size", type=parse_size, default=(240, 320), metavar="WxH",
                    help="tile size in pixels (240x320)")
@@ -540,7 +545,8 @@ def run(args: argparse.Namespace) -> int:
     f0 = float(scene.frame_start)
     last = float(scene.frame_end)
     step = round(args.interval * fps)
-    keys = key_frames_wanted(f0, last, step, args.seconds * fps)
+    seconds = args.seconds or (last - f0) / fps
+    keys = key_frames_wanted(f0, last, step, seconds * fps)
     if len(keys) < 2:
         print(f"error: {args.clip}: too short for two keys {args.interval:g} s apart",
               file=sys.stderr)
@@ -549,9 +555,11 @@ def run(args: argparse.Namespace) -> int:
 
     policy = POLICY_AUTO if args.policy is None else (
         POLICY_TRACKER if args.policy == "none" else str(Path(args.policy).resolve()))
+    options = BakeOptions(controller=args.controller, policy=policy, assist=args.assist,
+                          budget=args.budget)
     blender_addon.register()
     try:
-        res = bake(scene, obj, BakeOptions(policy=policy, assist=args.assist))
+        res = bake(scene, obj, options)
     except user_errors() as exc:  # a bad policy file, an unmappable rig, a blow-up
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
@@ -563,7 +571,7 @@ def run(args: argparse.Namespace) -> int:
           f"{t_bake:.1f} s", flush=True)
 
     hips, roles, bones = body_bones(obj)
-    times = sample_times(min(args.seconds, (keys[-1] - f0) / fps), args.every)
+    times = sample_times(min(seconds, (keys[-1] - f0) / fps), args.every)
     frames = f0 + times * fps
     # the rig's size, the floor and the view from the mocap
     action_io.assign(obj, mocap, ident)
@@ -612,7 +620,9 @@ def run(args: argparse.Namespace) -> int:
     lay = Layout(*args.size)
     w_sheet, h_sheet = lay.size(2, len(times))
     title = (f"{args.clip.name}: keys every {args.interval:g} s, {res.summary['policy']}, "
-             f"assist {args.assist:g}; "
+             + (f"assist {args.assist:g}; " if args.controller != "planner" else
+                "fully physical; ")
+             + f"falls: {', '.join(f'{f:g}' for f in res.summary['fall_frames']) or 'none'}; "
              "gold border: a key frame")
     names = (("mocap", "(every frame)"), ("physics", f"(keys every {args.interval:g} s)"))
     footer = (f"{len(times) * 2} Cycles CPU tiles, {args.samples} samples, "
