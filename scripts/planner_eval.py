@@ -47,11 +47,12 @@ def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
                     reference=reference, random_push_seed=push_seed)
     wall = time.perf_counter() - t0
     rep = res.report.to_dict()
-    got = motion_metrics(res.clip.resampled(clip.fps), humanoid, keys, clip)
-    mocap = motion_metrics(clip, humanoid)
-    slerp = slerp_reference(keys, clip.fps)
-    slerp_clip = CanonicalClip(slerp.root_pos_m, slerp.local_quat_wxyz, clip.fps, clip.skeleton)
-    slerp_m = motion_metrics(slerp_clip, humanoid, keys, clip)
+    truth = clip.resampled(30.0)  # every figure at 30 fps, whatever the file's rate
+    got = motion_metrics(res.clip.resampled(30.0), humanoid, keys, truth)
+    mocap = motion_metrics(truth, humanoid)
+    slerp = slerp_reference(keys, 30.0)
+    slerp_clip = CanonicalClip(slerp.root_pos_m, slerp.local_quat_wxyz, 30.0, clip.skeleton)
+    slerp_m = motion_metrics(slerp_clip, humanoid, keys, truth)
     return {"clip": path.stem, "duration_s": keys.duration_s, "reference": kind,
             "fell": res.report.fell, "fall_times_s": rep["fall_times_s"],
             "key_mpjpe_m": got["key_mpjpe_m"], "key_root_error_m": got["key_root_error_m"],
@@ -86,10 +87,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--noise", type=float, default=PlannerConfig().noise_scale)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
     p.add_argument("--random-pushes", type=int, default=None, metavar="SEED")
+    p.add_argument("--kinematic-model", type=Path, default=DEFAULT_KINEMATIC_FILE,
+                   help="the learned reference's model (default: the bundled one)")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     config = PlannerConfig(samples=args.samples, noise_scale=args.noise)
-    model = KinematicModel(DEFAULT_KINEMATIC_FILE)
+    model = KinematicModel(args.kinematic_model)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, model)

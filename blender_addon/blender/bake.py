@@ -127,20 +127,9 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
     samples = pose_samples(obj, source, src_slot, frames, rest)
     mapped = map_rig(rest, samples, bones, preset, scene.unit_settings.scale_length)
     keys = keyframes_from_samples(mapped, samples, fps)
-    if options.mode == MODE_KINEMATIC:
-        model = load_kinematic_model(options.kinematic_model)
-        t_read = time.perf_counter() - t0
-        result = model.inbetween(keys, out_fps=float(CONTROL_HZ))
-        summary = kinematic_summary(model.name, result.model_time_s, result.warnings, frames)
-        policy = model.name
-    else:
-        request = physics_request(options, keys, frames, fps, mapped.rig_map.axes_quat_wxyz)
-        t_read = time.perf_counter() - t0
-        result = yield from _simulate(request)
-        rep = result.report.to_dict()
-        summary = physics_summary(rep, float(frames[0]), fps, rep["reference"],
-                                  rep["observation"], rep["warnings"])
-        policy = rep["policy"]
+    t_read = time.perf_counter() - t0
+    result, summary, policy = yield from _motion(options, keys, frames, fps,
+                                                 mapped.rig_map.axes_quat_wxyz)
     t_sim = time.perf_counter() - t0 - t_read
 
     out = out_frames(frames[0], frames[-1])
@@ -163,6 +152,21 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
     yield BakeResult(name, len(out), channels, summary,
                      {"read_s": t_read, "simulate_s": t_sim, "write_s": t_write,
                       "total_s": time.perf_counter() - t0}, out, root, rot)
+
+
+def _motion(options: BakeOptions, keys, frames: np.ndarray, fps: float, axes_quat_wxyz):
+    """The motion between the keys (the kinematic preview, or a physics run yielding its
+    progress); returns (result with ``clip``, report summary, controller name)."""
+    if options.mode == MODE_KINEMATIC:
+        model = load_kinematic_model(options.kinematic_model)
+        result = model.inbetween(keys, out_fps=float(CONTROL_HZ))
+        summary = kinematic_summary(model.name, result.model_time_s, result.warnings, frames)
+        return result, summary, model.name
+    result = yield from _simulate(physics_request(options, keys, frames, fps, axes_quat_wxyz))
+    rep = result.report.to_dict()
+    summary = physics_summary(rep, float(frames[0]), fps, rep["reference"], rep["observation"],
+                              rep["warnings"])
+    return result, summary, rep["policy"]
 
 
 def _simulate(request):

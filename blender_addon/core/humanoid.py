@@ -175,6 +175,25 @@ def _geoms(name: str, skel: Skeleton, height: float, mass: float, ankle_h: float
     return out
 
 
+def _actuators(kinds: dict[str, str], config: HumanoidConfig) -> list[str]:
+    """Position actuators (stable PD): three per ball joint (gears x, y, z), one per hinge."""
+    out = []
+    for name in JOINT_NAMES:
+        kp = KP.get(name)
+        if kp is None:
+            continue
+        lim = TORQUE_LIMIT[name]
+        attrs = (f'kp="{kp}" kv="{kp * config.kd_ratio:.4g}" forcelimited="true" '
+                 f'forcerange="{-lim} {lim}" ctrllimited="false"')
+        if kinds[name] == "ball":
+            for ax, gear in zip("xyz", ("1 0 0", "0 1 0", "0 0 1")):
+                out.append(f'  <position name="{name}_{ax}" joint="{name}" gear="{gear}" '
+                           f'{attrs}/>')
+        else:
+            out.append(f'  <position name="{name}" joint="{name}" {attrs}/>')
+    return out
+
+
 def build_humanoid(skeleton: Skeleton, config: HumanoidConfig = HumanoidConfig()) -> HumanoidModel:
     """Generate the MJCF humanoid of ``skeleton`` (its own bone lengths and height)."""
     height = skeleton.height_m()
@@ -209,20 +228,7 @@ def build_humanoid(skeleton: Skeleton, config: HumanoidConfig = HumanoidConfig()
         lines.append(f"{ind}</body>")
         return lines
 
-    actuators = []
-    for name in JOINT_NAMES:
-        kp = KP.get(name)
-        if kp is None:
-            continue
-        lim = TORQUE_LIMIT[name]
-        attrs = (f'kp="{kp}" kv="{kp * config.kd_ratio:.4g}" forcelimited="true" '
-                 f'forcerange="{-lim} {lim}" ctrllimited="false"')
-        if kinds[name] == "ball":
-            for ax, gear in zip("xyz", ("1 0 0", "0 1 0", "0 0 1")):
-                actuators.append(f'  <position name="{name}_{ax}" joint="{name}" gear="{gear}" '
-                                 f'{attrs}/>')
-        else:
-            actuators.append(f'  <position name="{name}" joint="{name}" {attrs}/>')
+    actuators = _actuators(kinds, config)
     xml = "\n".join([
         '<mujoco model="physics_inbetween_humanoid">',
         '<compiler angle="radian" autolimits="true"/>',

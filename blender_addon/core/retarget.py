@@ -145,6 +145,22 @@ def _two_vector_rotation(primary_from, primary_to, secondary_from, secondary_to)
     return quat_mul(quat_between(s_proj, t_proj), q1)
 
 
+def _end_offsets(src: SourceSkeleton, idx: dict[str, int], pos: np.ndarray, rot: np.ndarray,
+                 q_axes: np.ndarray, leg_m: float) -> np.ndarray:
+    """Shape [J, 3]: the end bones' offsets in the T-pose: their own length where the rig has
+    an end site or a child, else a fraction of the leg (``_END_FRACTION``)."""
+    ends = np.zeros((NUM_JOINTS, 3))
+    for cj, frac in _END_FRACTION.items():
+        k = JOINT_INDEX[cj]
+        length = np.linalg.norm(quat_rotate(q_axes, _bone_direction(cj, idx, pos, rot, src))
+                                ) * src.unit_scale_m if MAIN_CHILD[cj] is None else 0.0
+        j = idx[cj]
+        has_end = np.linalg.norm(src.end_offsets[j]) > 1e-9 or any(
+            src.parents[c] == j for c in range(len(src.names)))
+        ends[k] = np.array(TPOSE_DIRECTION[cj]) * (length if has_end else frac * leg_m)
+    return ends
+
+
 def build_rig_map(src: SourceSkeleton, rig: str = "auto",
                   reference_basis_quat_wxyz: np.ndarray | None = None,
                   ankle_height_m: float | None = None, preset: str | None = None,
@@ -189,17 +205,9 @@ def build_rig_map(src: SourceSkeleton, rig: str = "auto",
         p = PARENTS[k]
         delta = pos_c[idx[cj]] - pos_c[idx[JOINT_NAMES[p]]]
         offsets[k] = quat_rotate(quat_conj(ref_global[p]), delta)
-    ends = np.zeros((NUM_JOINTS, 3))
     leg = -(offsets[JOINT_INDEX["UpperLeg_L"], 2] + offsets[JOINT_INDEX["LowerLeg_L"], 2]
             + offsets[JOINT_INDEX["Foot_L"], 2])
-    for cj, frac in _END_FRACTION.items():
-        k = JOINT_INDEX[cj]
-        length = np.linalg.norm(quat_rotate(q_axes, _bone_direction(cj, idx, pos, rot, src))
-                                ) * src.unit_scale_m if MAIN_CHILD[cj] is None else 0.0
-        j = idx[cj]
-        has_end = np.linalg.norm(src.end_offsets[j]) > 1e-9 or any(
-            src.parents[c] == j for c in range(n))
-        ends[k] = np.array(TPOSE_DIRECTION[cj]) * (length if has_end else frac * leg)
+    ends = _end_offsets(src, idx, pos, rot, q_axes, leg)
     if ankle_height_m is None:
         ankle_height_m = 0.08 * leg / 0.85
     offsets[0] = (0.0, 0.0, leg + ankle_height_m)
