@@ -133,3 +133,17 @@ def test_a_model_trained_on_dataset_1_too_says_so_in_its_licence_note():
     assert licence_note(["dataset-2_walk_normal_001"]) == LICENCE_NOTE
     assert "Datasets 1 and 2" in licence_note(["dataset-2_walk_normal_001",
                                                "dataset-1_bow_normal_001"])
+
+
+def test_the_fixture_clips_are_tagged_by_the_style_split_in_their_readme():
+    split = json.loads(STYLE_SPLIT.read_text())
+    tag = {"training": "training", "heldout_styles": "**held-out style**"}
+    rows = [line.split("|") for line in (DATA / "bandai" / "README.md").read_text().splitlines()
+            if line.startswith("| `dataset-")]
+    fixtures = sorted(p.stem for p in (DATA / "bandai").glob("*.bvh"))
+    assert sorted(r[1].strip().strip("`")[:-4] for r in rows) == fixtures
+    for r in rows:
+        name = r[1].strip().strip("`")[:-4]
+        (where,) = [k for k in ("training", "validation", "heldout_styles") if name in split[k]]
+        assert r[4].strip() == tag[where], name
+    assert sum("elderly" in n for n in split["heldout_styles"] if n in fixtures) == 3
