@@ -215,10 +215,18 @@ def _write(obj, settings, source, ident, options: BakeOptions, rest, mapped_idx,
         channels += 3
         action_io.assign(obj, target, ident)
     except Exception:
-        if created is not None:
-            action_io.assign(obj, assigned, ident)
-            import bpy
+        import bpy
 
+        if options.in_place and created is not None:
+            # the assigned action may be half written: the backup holds its keys, so it takes
+            # the assigned action's place, users and name
+            name = assigned.name
+            action_io.assign(obj, created, ident)
+            assigned.user_remap(created)
+            bpy.data.actions.remove(assigned)
+            created.name = name
+        elif created is not None:
+            action_io.assign(obj, assigned, ident)
             bpy.data.actions.remove(created)
         raise
     if (not options.in_place and old_baked is not None and old_baked != source

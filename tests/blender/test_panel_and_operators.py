@@ -148,3 +148,27 @@ def test_a_policy_file_is_checked_summarised_and_baked_with(tmp_path):
     assert s.policy_summary.startswith("keys policy v1, keys every 1 s")
     assert bpy.ops.physics_inbetween.bake() == {"FINISHED"}
     assert json.loads(s.report_json)["policy"] == s.policy_summary
+
+
+def test_an_in_place_bake_that_fails_while_writing_keeps_the_keys(monkeypatch):
+    from blender_addon.blender import action_io
+
+    obj = bandai_rig(30)
+    obj.physics_inbetween.use_in_place = True
+    obj.physics_inbetween.policy_mode = "TRACKER"
+    name = obj.animation_data.action.name
+    before = action_state(obj)
+    real_write, calls = action_io.CurveWriter.write, []
+
+    def failing_write(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:  # two bones already overwritten
+            raise RuntimeError("disk full")
+        return real_write(self, *args, **kwargs)
+
+    monkeypatch.setattr(action_io.CurveWriter, "write", failing_write)
+    with pytest.raises(RuntimeError, match="disk full"):
+        bpy.ops.physics_inbetween.bake()
+    assert obj.animation_data.action.name == name
+    assert action_state(obj) == before
+    assert [a.name for a in bpy.data.actions] == [name]
