@@ -70,12 +70,9 @@ class PlannerConfig:
     """Samples multiply by this on each retry of the same stretch (up to 8×)."""
     spike_factor: float = 4.0
     """A segment costing more than this × the median of the last 10 is redone with 2× samples."""
-    change_cost: float = 0.0
-    """× Σ ((offset − parent's offset) / σ)²: prefers offsets that change little."""
     offset_ramp_steps: int = 1
     """Physics steps over which a segment's offset ramps from its parent's (1: a step, as
-    SAMCON; a ramp over the whole segment fell far more often in a test, the body answering
-    the offset too late)."""
+    SAMCON; a ramp as long as the segment delays the body's answer to the offset, and falls)."""
     smooth_targets: bool = True
     """Interpolate the reference's targets between control steps at every physics step
     (False: hold each control step's target over its substeps, as a stepped controller)."""
@@ -189,7 +186,6 @@ class SamplingPlanner:
         at_key = np.zeros(steps, dtype=bool)
         at_key[np.asarray(key_steps, dtype=int)] = True
         runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc)
-        runner.ref_qvel0 = qvel0
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5A3C]))
         seg = self.config.segment_steps
         bounds = list(range(0, steps, seg)) + [steps]
@@ -319,18 +315,13 @@ class _Runner:
         sim = Readings(qpos, qvel, sensors[:, ends])
         ref = Readings(self.ref.qpos[s0:s1], self.ref.qvel[s0:s1], self.ref.sensors[s0:s1])
         step_cost = p.cost(sim, ref, self.at_key[s0:s1])
-        if p.config.weights.root_accel:
-            ref_prev = self.ref_qvel0 if s0 == 0 else self.ref.qvel[s0 - 1]
-            step_cost = step_cost + p.config.weights.root_accel * p.cost.accel_error(
-                qvel, beam.qvel[parent, -1], ref.qvel, ref_prev)
         bad = self._blew_up(state, beam.state[parent, 0])
         if bad.all():
             from .sim import SimulationBlowUp
 
             raise SimulationBlowUp(f"the simulation blew up at t = {s0 / 30:.2f} s in every "
                                    f"one of {n} candidates; nothing was written")
-        change = np.sum(((new - old) / np.where(p.sigma > 0, p.sigma, 1.0)) ** 2, axis=1)
-        cost = np.where(bad, np.inf, step_cost.sum(axis=1) + p.config.change_cost * change)
+        cost = np.where(bad, np.inf, step_cost.sum(axis=1))
         fallen = p.cost.fallen(sim) | bad[:, None]
         keep = np.argsort(cost, kind="stable")[:p.config.kept_states()]
         return _Beam(state[keep, -1], new[keep], parent[keep], cost[keep], qpos[keep],

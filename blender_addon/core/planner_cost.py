@@ -45,9 +45,6 @@ class CostWeights:
     """× (|Δ root xy|² + 0.1 |Δ root xy velocity|²): without it the root drifts behind."""
     fall: float = 1000.0
     """Per control step spent fallen."""
-    root_accel: float = 0.0
-    """× (|Δ root velocity change|² + 0.1 |Δ root angular velocity change|²) per control step,
-    against the reference's change: prefers candidates that accelerate like the reference."""
     key_root: float = 300.0
     """× |Δ root|² at a key's time: aim at the keys, not only the reference."""
     key_pose: float = 20.0
@@ -124,16 +121,6 @@ class StepCost:
         self.root_vel_adr = layout.qvel_adr["Hips"]
         self.min_hips_m = min_hips_fraction * rest_hips_m
         self.min_head_m = 0.5 * rest_hips_m
-
-    def accel_error(self, qvel: np.ndarray, prev_qvel: np.ndarray, ref_qvel: np.ndarray,
-                    ref_prev_qvel: np.ndarray) -> np.ndarray:
-        """[N, L]: the root's change of velocity over each control step against the
-        reference's; ``qvel`` [N, L, nv], ``prev_qvel`` [N, nv] before the first step."""
-        v = self.root_vel_adr
-        sim = np.diff(np.concatenate([prev_qvel[:, None], qvel], axis=1)[..., v:v + 6], axis=1)
-        ref = np.diff(np.concatenate([ref_prev_qvel[None], ref_qvel])[..., v:v + 6], axis=0)
-        d = sim - ref[None]
-        return np.sum(d[..., :3] ** 2, axis=-1) + 0.1 * np.sum(d[..., 3:] ** 2, axis=-1)
 
     def pose_error(self, sim: Readings, ref: Readings) -> np.ndarray:
         """Σ_j w_j θ_j² of the joint rotations (not the root)."""
