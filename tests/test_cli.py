@@ -13,7 +13,7 @@ import pytest
 from fixture_paths import BANDAI_10S, BANDAI_WALK, CMU_CGSPEED
 
 from blender_addon.cli import main
-from blender_addon.core.bvh import read_bvh
+from blender_addon.core.bvh import read_bvh, write_bvh
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -152,10 +152,17 @@ def test_a_policy_trained_on_the_learned_reference_gets_it_by_default(tmp_path, 
 
 
 def test_a_learned_reference_no_body_could_follow_is_replaced_and_said(tmp_path, capsys):
-    from fixture_paths import CMU_FBX
-
+    """The walk's last key moved 12 m away: the learned motion to it is no body's."""
+    motion = read_bvh(BANDAI_WALK)
+    hips = motion.joint_names.index("Hips")
+    column = sum(len(j.channels) for j in motion.joints[:hips]) + motion.joints[
+        hips].channels.index("Xposition")
+    values = motion.channel_values[:61].copy()
+    values[60, column] += 1200.0  # cm: the key at 2 s
+    far = tmp_path / "far.bvh"
+    write_bvh(motion.__class__(motion.joints, motion.frame_time_s, values), far)
     report = tmp_path / "r.json"
-    assert main(["inbetween", str(CMU_FBX), "--out", str(tmp_path / "o.bvh"), "--policy", "none",
+    assert main(["inbetween", str(far), "--out", str(tmp_path / "o.bvh"), "--policy", "none",
                  "--reference", "kinematic", "--report", str(report)]) == 0
     err = capsys.readouterr().err
     assert "learned reference not used" in err and "unlike its training data" in err

@@ -32,9 +32,6 @@ from blender_addon.core.kinematics import forward_kinematics
 from blender_addon.core.rotations import quat_from_yaw, quat_mul, quat_rotate
 
 TINY = DATA / "kinematic" / "tiny_kinematic.onnx"
-# trained on trainer/splits/style_split.json's training set (issue 13), not shipped
-STYLE_CANDIDATE = (Path(__file__).resolve().parents[1] / "trainer" / "kinematic" / "candidates"
-                   / "kinematic_style.onnx")
 HELD_OUT_STYLE_WALKS = sorted((DATA / "bandai").glob("dataset-2_walk_elderly_*.bvh"))
 shipped = pytest.mark.skipif(not DEFAULT_KINEMATIC_FILE.is_file(),
                              reason="no shipped kinematic model yet")
@@ -202,18 +199,11 @@ def _errors_vs_mocap(model: KinematicModel, clip) -> tuple[float, float]:
 
 
 @shipped
-def test_shipped_model_fits_a_walk_of_its_own_training_set(ten_s):
-    """Fitting only: the shipped model was trained on the old split, whose training set holds
-    this clip (and every fixture clip; tests/data/bandai/README.md). It says nothing about
-    motion the model never saw; the test below does."""
-    model, slerp = _errors_vs_mocap(KinematicModel(DEFAULT_KINEMATIC_FILE), ten_s.clip)
-    assert model < 0.7 * slerp
-
-
-@pytest.mark.skipif(not STYLE_CANDIDATE.is_file(), reason="no style-split candidate model")
 @pytest.mark.parametrize("path", HELD_OUT_STYLE_WALKS, ids=lambda p: p.stem)
-def test_a_model_trained_without_the_elderly_style_beats_slerp_on_its_walks(path):
-    """Generalisation: the candidate was trained on the style split's training set, which has
-    no clip of the elderly style (held out whole, with masculine); keys every 1 s."""
-    model, slerp = _errors_vs_mocap(KinematicModel(STYLE_CANDIDATE), load_bvh_clip(path).clip)
+def test_the_shipped_model_beats_slerp_on_walks_of_a_style_it_never_saw(path):
+    """Generalisation: the shipped model was trained on the style split's training set, which
+    has no clip of the elderly style (held out whole, with masculine); keys every 1 s."""
+    assert len(HELD_OUT_STYLE_WALKS) == 3
+    model, slerp = _errors_vs_mocap(KinematicModel(DEFAULT_KINEMATIC_FILE),
+                                    load_bvh_clip(path).clip)
     assert model < 0.7 * slerp

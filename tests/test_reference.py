@@ -79,24 +79,22 @@ def test_unknown_reference_kind_is_a_clear_error(keys_3s):
 
 
 def test_a_learned_motion_no_body_could_make_falls_back_to_the_slerp(keys_3s):
-    """The bundled model extrapolates wildly on the CMU rig (its root metres under the floor);
-    the physics then follows the keys' slerp and says why, where on a Bandai walk it follows
-    the learned motion."""
-    from fixture_paths import CMU_FBX
+    """Keys whose last one is 12 m away (no body covers that in a second): the model's motion
+    through them is no body's, so the physics follows the keys' slerp and says why, where on the
+    real walk it follows the learned motion."""
+    from dataclasses import replace
 
-    from blender_addon.core.clip import load_bvh_clip
-    from blender_addon.core.keyframes import keys_every
     from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE
     from blender_addon.core.reference import engine_reference
 
     model = KinematicModel(DEFAULT_KINEMATIC_FILE)
-    cmu_keys = keys_every(load_bvh_clip(CMU_FBX).clip, 1.0)
-    assert "no body's" in model.inbetween(cmu_keys).implausible
-    reference, kind, notes = engine_reference(cmu_keys, "kinematic", model)
+    root = keys_3s.root_pos_m.copy()
+    root[-1, 0] += 12.0
+    far = replace(keys_3s, root_pos_m=root)
+    assert "no body's" in model.inbetween(far).implausible
+    reference, kind, notes = engine_reference(far, "kinematic", model)
     assert reference is None and kind == "slerp"
     assert len(notes) == 1 and "followed the keys' slerp instead" in notes[0]
-    # the learned motion itself blows the simulation up in its first steps; the slerp does not
-    assert inbetween(cmu_keys, reference=reference).sim_clip.num_frames > 30
     reference, kind, notes = engine_reference(keys_3s, "kinematic", model)
     assert kind == "kinematic" and notes == [] and len(reference.times_s) == 91
     assert engine_reference(keys_3s, "slerp") == (None, "slerp", [])
