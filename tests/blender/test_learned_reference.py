@@ -205,8 +205,10 @@ def spacing_warnings(obj) -> list[str]:
     return [t for t in draw(panel.PIB_PT_main).texts() if "spacing" in t]
 
 
-def test_half_second_keys_warn_in_physics_mode_but_not_in_the_kinematic_preview():
+def test_half_second_keys_warn_for_the_policy_but_not_the_planner_or_the_kinematic_preview():
     obj = bandai_rig(15)  # 30 fps: keys every 0.5 s
+    assert spacing_warnings(obj) == []  # the planner, on the learned reference's 0.5-2 s
+    obj.physics_inbetween.policy_mode = "DEFAULT"  # a policy trained for keys every 1 s
     assert spacing_warnings(obj) == [
         "key spacing differs from the policy's 1 s at frames 16, 31, 46, 61, 76, 91, 106, 121 "
         "and 10 more"]
