@@ -175,6 +175,11 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
     for text in report["warnings"] + [f["suggestion"] for f in report["feasibility"]
                                       if f["suggestion"]]:
         print(f"warning: {text}", file=sys.stderr)
+    for key, what in (("carried_by_assist_s", "the assist carried the body"),
+                      ("trunk_tilted_s", "the trunk leaned over 45°")):
+        if report[key]:
+            spans = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in report[key])
+            print(f"warning: {what} at {spans}", file=sys.stderr)
     falls = ", ".join(f"{t:.2f} s" for t in rep.fall_times_s) or "none"
     print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.count} keys; "
           f"{rep.controller} ({report['reference']} reference); falls: {falls}; mean key error "

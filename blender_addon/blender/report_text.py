@@ -59,7 +59,13 @@ def physics_summary(report: dict, first_frame: float, fps: float, reference: str
         "unreached_key_frames": [f["end_frame"] for f in feasibility if not f["reached"]],
         "infeasible_key_frames": list(report["infeasible_key_frames"]),
         "planner": dict(report["planner"]) if "planner" in report else None,
+        "carried_frames": _spans(report.get("carried_by_assist_s", []), first_frame, fps),
+        "tilted_frames": _spans(report.get("trunk_tilted_s", []), first_frame, fps),
     }
+
+
+def _spans(spans_s, first_frame: float, fps: float) -> list[tuple[float, float]]:
+    return [(_frame(first_frame, a, fps), _frame(first_frame, b, fps)) for a, b in spans_s]
 
 
 def kinematic_summary(model_name: str, model_time_s: float, warnings: list[str],
@@ -134,6 +140,11 @@ def report_lines(summary: dict, width: int = 60) -> list[Line]:
     falls = _frames(summary["fall_frames"])
     out.append(Line(f"falls at frames {falls}", True, "ERROR") if falls
                 else Line("no falls", icon="CHECKMARK"))
+    for key, what in (("carried_frames", "carried by the assist"),
+                      ("tilted_frames", "trunk leaning over 45°")):
+        if summary.get(key):
+            spans = ", ".join(f"{a:g}–{b:g}" for a, b in summary[key])
+            out.append(Line(f"{what}: frames {spans}", True, "ERROR"))
     out.append(Line(f"mean key error {summary['mean_key_error_cm']:.1f} cm"))
     out.append(Line(reference_line(summary)))
     out += [Line(w, True, "ERROR") for w in _wrapped(summary.get("reference_warnings", []),

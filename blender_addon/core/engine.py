@@ -30,6 +30,7 @@ from .observation import build_observation
 from .reference import slerp_reference
 from .rotations import heading_angle, wrap_angle
 from .sim import BatchSim, Push, lead_targets, random_pushes
+from .support import chest_tilt_deg, unsupported
 
 
 class Cancelled(RuntimeError):
@@ -306,6 +307,7 @@ def _result(keys: Keyframes, run: _Run, motion: _Motion, name: str, seed: int, a
         "assist_peak_bw": float(bw.max()) if run.steps else 0.0,
         "feasibility": [vars(i) for i in intervals],
         "infeasible_key_frames": [i.end_frame for i in intervals if i.suggestion],
+        **unsupported(bw, chest_tilt_deg(humanoid.skeleton, root[1:], rot[1:]), CONTROL_HZ),
         **motion.extra,
     })
     out = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "inbetween")
