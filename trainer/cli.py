@@ -99,6 +99,21 @@ def _parser() -> argparse.ArgumentParser:
     ga.add_argument("no_pushes", type=Path, metavar="RESULTS_DIR", help="evaluate --pushes none")
     ga.add_argument("pushes", type=Path, metavar="PUSHED_RESULTS_DIR",
                     help="evaluate --pushes random:SEED")
+    bk = sub.add_parser("bake", help="the sampling planner's physical motion of clips (keys "
+                        "every --interval s, the learned reference), one .npz per clip and a "
+                        "manifest; resumes where it stopped")
+    bk.add_argument("--data", required=True, help="clip cache (.npz) or folder of .bvh files")
+    bk.add_argument("--out", type=Path, required=True, help="folder of the bake")
+    bk.add_argument("--split", default="", help="a split file: bake one of its sets")
+    bk.add_argument("--set", dest="split_set", default="training",
+                    help="the split's set to bake (training)")
+    bk.add_argument("--interval", type=float, nargs="+", default=[1.0], metavar="S",
+                    help="seconds between keys, or a range LO HI drawn per clip (1.0)")
+    bk.add_argument("--budget", type=int, default=400, help="planner samples per 0.1 s (400)")
+    bk.add_argument("--seed", type=int, default=0)
+    bk.add_argument("--max-clips", type=int, default=0, help="stop after this many (0: all)")
+    bk.add_argument("--kinematic-model", default=None, help="the learned reference's model "
+                    "(default: the bundled one)")
     be = sub.add_parser("bench", help="full training loop steps/s beside the physics-only rate")
     be.add_argument("--json", action="store_true", help="print JSON")
     be.add_argument("--config", default=None, help="config (default: default.toml's models "
@@ -295,7 +310,40 @@ def cmd_gates(args) -> int:
     return 0
 
 
-COMMANDS = {"prepare": cmd_prepare, "split": cmd_split, "train": cmd_train,
+def cmd_bake(args) -> int:
+    from tqdm import tqdm
+
+    from .bake import run_bake
+    from .data import load_clips, split_set
+
+    if len(args.interval) not in (1, 2) or min(args.interval) <= 0:
+        raise ValueError("--interval takes one positive number of seconds or a range LO HI")
+    clips = load_clips(args.data)
+    if args.split:
+        wanted = set(split_set(args.split, args.split_set))
+        clips = clips.select([n for n in clips.names if n in wanted])
+    interval = (args.interval[0], args.interval[-1])
+    seconds = {n: (len(r) - 1) / 30.0 for n, r in zip(clips.names, clips.root_pos_m)}
+
+    def progress(todo):
+        bar = tqdm(total=sum(seconds[clips.names[i]] for i in todo), unit="s", desc="bake",
+                   bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s of motion [{elapsed}<"
+                              "{remaining}]")
+        for i in todo:
+            yield i
+            bar.update(seconds[clips.names[i]])
+        bar.close()
+
+    manifest = run_bake(clips, args.out, interval, args.budget, args.seed, args.kinematic_model,
+                        args.max_clips, progress)
+    done = manifest["clips"]
+    falls = sum(1 for f in done.values() if f["fell"])
+    print(f"{args.out}: {len(done)} of {len(clips)} clips baked "
+          f"({sum(f['frames'] for f in done.values()) / 30:.0f} s of motion), {falls} fell")
+    return 0
+
+
+COMMANDS = {"prepare": cmd_prepare, "bake": cmd_bake, "split": cmd_split, "train": cmd_train,
             "export": cmd_export, "evaluate": cmd_evaluate, "bench": cmd_bench,
             "curves": cmd_curves, "gates": cmd_gates}
 

@@ -77,6 +77,8 @@ class InbetweenResult:
     clip: CanonicalClip  # dense, on the keys' skeleton, at the requested frame rate
     report: InbetweenReport
     sim_clip: CanonicalClip  # at the control rate, on the humanoid's skeleton
+    sim_qpos: np.ndarray | None = None  # [steps + 1, nq] the simulated states, control rate
+    sim_qvel: np.ndarray | None = None  # [steps + 1, nv]
 
 
 @dataclass
@@ -99,6 +101,7 @@ class _Motion:
     """The simulated states and what was seen while making them."""
 
     qpos: np.ndarray  # [steps + 1, nq]
+    qvel: np.ndarray  # [steps + 1, nv]
     fall_times_s: list[float]
     max_penetration_m: float
     assist_bw: np.ndarray  # [steps]
@@ -194,7 +197,8 @@ def _stepped(run: _Run, controller, assist: float) -> Iterator[float]:
     sim.reset(0, qpos0, qvel0)
     sim.pushes[0] = run.pushes
     qpos_log = np.empty((steps + 1, sim.model.nq))
-    qpos_log[0] = sim.datas[0].qpos
+    qvel_log = np.empty((steps + 1, sim.model.nv))
+    qpos_log[0], qvel_log[0] = sim.datas[0].qpos, sim.datas[0].qvel
     falls: list[float] = []
     max_pen = 0.0
     assist_bw = np.zeros(steps)
@@ -222,9 +226,9 @@ def _stepped(run: _Run, controller, assist: float) -> Iterator[float]:
         max_pen = max(max_pen, _penetration(sim.datas[0]))
         if not falls and sim.fallen(run.min_hips_m, run.min_head_m)[0]:
             falls.append(round((s + 1) / CONTROL_HZ, 4))
-        qpos_log[s + 1] = sim.datas[0].qpos
+        qpos_log[s + 1], qvel_log[s + 1] = sim.datas[0].qpos, sim.datas[0].qvel
         yield (s + 1) / steps
-    return _Motion(qpos_log, falls, max_pen, assist_bw)
+    return _Motion(qpos_log, qvel_log, falls, max_pen, assist_bw)
 
 
 def _penetration(d) -> float:
@@ -285,7 +289,7 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
                          "samples": st.samples, "segments": st.segments,
                          "backtracks": st.backtracks, "redone_segments": st.redone_segments,
                          "physics_steps": st.physics_steps, "dead_ends_s": st.dead_ends_s}}
-    return _Motion(plan.qpos, falls, max_pen, np.zeros(steps), extra)
+    return _Motion(plan.qpos, plan.qvel, falls, max_pen, np.zeros(steps), extra)
 
 
 def _result(keys: Keyframes, run: _Run, motion: _Motion, name: str, seed: int, assist: float,
@@ -311,7 +315,8 @@ def _result(keys: Keyframes, run: _Run, motion: _Motion, name: str, seed: int, a
         **motion.extra,
     })
     out = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "inbetween")
-    return InbetweenResult(out.on_skeleton(keys.skeleton).resampled(out_fps), report, sim_clip)
+    return InbetweenResult(out.on_skeleton(keys.skeleton).resampled(out_fps), report, sim_clip,
+                           motion.qpos, motion.qvel)
 
 
 def _report(keys: Keyframes, sim_clip: CanonicalClip, name: str, seed: int, falls: list[float],

@@ -1,0 +1,64 @@
+"""``trainer bake``: the planner's motion of clips, one file per clip, resumable, checked."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from trainer_helpers import WALK, run_cli
+
+from blender_addon.core.defaults import default_humanoid
+from blender_addon.core.features import reference_qpos_qvel
+from blender_addon.core.kinematics import QposLayout
+from trainer.bake import clip_interval, run_bake
+from trainer.data import ClipSet, load_clips
+
+
+@pytest.fixture(scope="module")
+def two_clips():
+    walk = load_clips(WALK)
+    root, rot = walk.root_pos_m[0], walk.local_quat_wxyz[0]
+    return ClipSet(("a", "b"), (root[:61], root[60:121]), (rot[:61], rot[60:121]))
+
+
+def test_a_bake_writes_the_planned_states_and_resumes_without_redoing_a_clip(two_clips,
+                                                                            tmp_path):
+    first = run_bake(two_clips, tmp_path, budget=20, max_clips=1)
+    assert list(first["clips"]) == ["a"]
+    stamp = (tmp_path / "a.npz").stat().st_mtime_ns
+    again = run_bake(two_clips, tmp_path, budget=20)
+    assert sorted(again["clips"]) == ["a", "b"]
+    assert (tmp_path / "a.npz").stat().st_mtime_ns == stamp  # not baked twice
+    assert json.loads((tmp_path / "manifest.json").read_text()) == again
+    with np.load(tmp_path / "a.npz") as z:
+        qpos, qvel, keys = z["qpos"], z["qvel"], z["key_frames"]
+    assert qpos.shape == (61, 61) and qvel.shape == (61, 48) and keys.tolist() == [0, 30, 60]
+    humanoid = default_humanoid()
+    model = humanoid.compile()
+    start, _ = reference_qpos_qvel(model, QposLayout.of(humanoid, model),
+                                   two_clips.root_pos_m[0][:2], two_clips.local_quat_wxyz[0][:2],
+                                   30.0)
+    np.testing.assert_allclose(qpos[0], start[0], atol=1e-6)  # it starts on the first key
+    assert np.abs(np.diff(qpos[:, 0])).max() < 0.1  # and moves as a body does, frame to frame
+
+
+def test_a_bake_folder_made_otherwise_is_refused(two_clips, tmp_path):
+    run_bake(two_clips, tmp_path, budget=20, max_clips=1)
+    with pytest.raises(ValueError, match="bake into another folder"):
+        run_bake(two_clips, tmp_path, budget=40)
+
+
+def test_drawn_intervals_are_in_range_and_the_same_on_every_run():
+    drawn = [clip_interval(f"clip_{i}", (0.5, 2.0), 3) for i in range(50)]
+    assert all(0.5 <= d <= 2.0 for d in drawn) and np.std(drawn) > 0.2
+    assert drawn == [clip_interval(f"clip_{i}", (0.5, 2.0), 3) for i in range(50)]
+    assert clip_interval("x", (1.0, 1.0), 0) == 1.0
+
+
+def test_the_cli_bakes_and_reports(tmp_path):
+    r = run_cli("bake", "--data", str(WALK), "--out", str(tmp_path / "bake"), "--budget", "20",
+                "--interval", "2.0")
+    assert r.returncode == 0, r.stderr
+    assert "1 of 1 clips baked" in r.stdout
+    assert (tmp_path / "bake" / "dataset-2_walk_normal_001.npz").is_file()
