@@ -29,7 +29,6 @@ from pathlib import Path
 PUSH_HELP = ("FRAME:BODY:DX,DY,DZ:NEWTONS[:DURATION_S], e.g. 61:Chest:1,0,0:250:0.2 (the "
              "scene frame where it starts; direction in Blender world axes)")
 MODES = ("physics", "kinematic")
-CONTROLLERS = ("planner", "policy", "tracker")
 REFERENCES = ("slerp", "kinematic")
 RANDOM_HELP = ("SEED[:RATE_PER_S[:NEWTONS]]: random horizontal chest pushes, on average RATE "
                "a second (1/3) of NEWTONS (225)")
@@ -51,21 +50,15 @@ def split_argv(argv: list[str]) -> tuple[list[str], bool]:
 
 
 def parser(scene_open: bool) -> argparse.ArgumentParser:
+    from .cli_args import add_controller_options
+
     p = argparse.ArgumentParser(prog="batch.py", description="Bake Physics In-between on an "
                                 "armature of a .blend file and save the result.")
     if not scene_open:
         p.add_argument("scene", type=Path, help="the .blend file to open")
     p.add_argument("--armature", required=True, help="name of the armature object")
     p.add_argument("--out", type=Path, required=True, help="where to save the baked .blend")
-    p.add_argument("--controller", choices=CONTROLLERS, default=None,
-                   help="physics mode: planner (the default: sampling-based, fully physical), "
-                        "policy (the ONNX policy: fast, less robust) or tracker (PD on the "
-                        "reference, a baseline)")
-    p.add_argument("--policy", default=None, metavar="FILE",
-                   help="the policy file for --controller policy (alone it implies it); "
-                        "default: the bundled policy; 'none': the key tracker")
-    p.add_argument("--budget", type=int, default=None, metavar="SAMPLES",
-                   help="planner: candidates per 0.1 s segment (default: the planner's)")
+    add_controller_options(p)
     p.add_argument("--mode", choices=MODES, default="physics", help="physics (default): "
                    "simulate between the keys; kinematic: the learned kinematic preview, no "
                    "physics (no policy, pushes or assist)")
@@ -114,7 +107,7 @@ def options_from_args(args: argparse.Namespace, settings=None):
     from .blender.bake_options import POLICY_AUTO, POLICY_TRACKER, BakeOptions, PushSpec
     from .blender.mapping_logic import preset_from_json
     from .blender.props import mapping_dict
-    from .cli_args import parse_push
+    from .cli_args import controller_choice, parse_push
 
     if args.mode == "kinematic":
         physics_only = [name for name, used in (
@@ -134,10 +127,7 @@ def options_from_args(args: argparse.Namespace, settings=None):
         pushes.append(PushSpec(p.start_s, p.body, p.direction, p.magnitude_n, p.duration_s))
     policy = POLICY_AUTO if args.policy is None else (
         POLICY_TRACKER if args.policy == "none" else str(Path(args.policy).resolve()))
-    controller = args.controller or ("policy" if args.policy not in (None, "none") else
-                                     "tracker" if args.policy == "none" else "planner")
-    if args.policy == "none" and controller != "tracker":
-        raise _user_error()(f"--policy none contradicts --controller {controller}")
+    controller, _ = controller_choice(args.controller, args.policy)
     bones = mapping_dict(settings) if settings is not None else {}
     if args.mapping is not None:
         _, bones = preset_from_json(args.mapping.read_text(), args.mapping.name)

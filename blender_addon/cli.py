@@ -12,10 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli_args import PUSH_HELP, parse_push
+from .cli_args import PUSH_HELP, add_controller_options, controller_choice, parse_push
 from .core.errors import UserError
-from .core.planner import DEFAULT_SAMPLES
-from .core.request import CONTROLLERS
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -38,16 +36,7 @@ def _parser() -> argparse.ArgumentParser:
                          "follows between the keys: their slerp or the learned kinematic "
                          "in-betweener's motion (--kinematic-model or the bundled one); default: "
                          "what the policy was trained on (the slerp for the key tracker)")
-    ib.add_argument("--controller", choices=CONTROLLERS, default=None,
-                    help="physics mode: planner (the default: sampling-based, fully physical, "
-                         "~3 s per second of motion), policy (the ONNX policy: ~0.1 s per "
-                         "second, less robust) or tracker (PD on the reference, a baseline)")
-    ib.add_argument("--policy", default=None, metavar="FILE",
-                    help="the policy file for --controller policy (alone it implies it); "
-                         "default: the bundled policy; 'none': the key tracker")
-    ib.add_argument("--budget", type=int, default=None, metavar="SAMPLES",
-                    help=f"planner: candidates per 0.1 s segment (default {DEFAULT_SAMPLES}; "
-                         "cost grows linearly, robustness too)")
+    add_controller_options(ib)
     ib.add_argument("--progress", action="store_true", help="print progress on stderr")
     ib.add_argument("--push", action="append", default=[], metavar="SPEC", help=PUSH_HELP)
     ib.add_argument("--random-pushes", type=int, default=None, metavar="SEED",
@@ -104,18 +93,6 @@ def run_kinematic_cli(args: argparse.Namespace) -> int:
             "warnings": result.warnings, "contact_joints": list(result.contact_joints),
             "contact": np.round(result.contact, 3).tolist()}, indent=1))
     return 0
-
-
-def controller_choice(controller: str | None, policy: str | None) -> tuple[str, str | None]:
-    """(controller, policy file) from --controller and --policy: --policy FILE alone picks the
-    policy, --policy none the key tracker; neither: the planner."""
-    if policy == "none":
-        if controller not in (None, "tracker"):
-            raise UserError(f"--policy none contradicts --controller {controller}")
-        return "tracker", None
-    if controller is None:
-        return ("policy", policy) if policy else ("planner", None)
-    return controller, policy
 
 
 def check_output_paths(*paths: Path | None) -> None:

@@ -1,4 +1,4 @@
-"""Parsing of the push options shared by the CLI and the batch script (no bpy)."""
+"""Options shared by the CLI and the batch script: the controller and the pushes (no bpy)."""
 
 from __future__ import annotations
 
@@ -27,3 +27,32 @@ def parse_push(spec: str) -> Push:
     push = Push(parts[1], start, duration, direction, magnitude)  # type: ignore[arg-type]
     push.force_n()  # validates the direction
     return push
+
+
+def add_controller_options(p) -> None:
+    """--controller, --policy and --budget on an argparse parser."""
+    from .core.planner import DEFAULT_SAMPLES
+    from .core.request import CONTROLLERS
+
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="physics mode: planner (the default: sampling-based, fully physical, "
+                        "~2-3 s per second of motion), policy (the ONNX policy: ~0.1 s per "
+                        "second, falls more often) or tracker (PD on the reference, a baseline)")
+    p.add_argument("--policy", default=None, metavar="FILE",
+                   help="the policy file for --controller policy (alone it implies it); "
+                        "default: the bundled policy; 'none': the key tracker")
+    p.add_argument("--budget", type=int, default=None, metavar="SAMPLES",
+                   help=f"planner: candidates per 0.1 s segment (default {DEFAULT_SAMPLES}; "
+                        "cost grows linearly, robustness too)")
+
+
+def controller_choice(controller: str | None, policy: str | None) -> tuple[str, str | None]:
+    """(controller, policy file) from --controller and --policy: --policy FILE alone picks the
+    policy, --policy none the key tracker; neither: the planner."""
+    if policy == "none":
+        if controller not in (None, "tracker"):
+            raise UserError(f"--policy none contradicts --controller {controller}")
+        return "tracker", None
+    if controller is None:
+        return ("policy", policy) if policy else ("planner", None)
+    return controller, policy
