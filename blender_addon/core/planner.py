@@ -64,8 +64,9 @@ class PlannerConfig:
     means smaller changes of the PD targets from one segment to the next."""
     backtrack_s: float = 1.0
     """How far a dead end goes back."""
-    max_backtracks: int = 6
-    """Dead ends retried per clip before a fall is accepted (and reported)."""
+    max_backtracks: int = 20
+    """Dead ends retried per clip before a fall is accepted (and reported). Clips without
+    pushes rarely need more than 3; a pushed 5 s turn needed 10-16 to stay up."""
     backtrack_growth: float = 2.0
     """Samples multiply by this on each retry of the same stretch (up to 8×)."""
     spike_factor: float = 4.0
