@@ -106,13 +106,10 @@ class BakeOptions:
         if self.mode == MODE_KINEMATIC and self.reference not in (None, REFERENCE_SLERP):
             raise UserError("a reference only applies to the physics mode; the kinematic mode "
                              "simulates nothing")
-        if not (np.isfinite(self.assist) and 0.0 <= self.assist <= 1.0):
-            raise UserError(f"assist must be between 0 and 1, got {self.assist:g}")
-        if self.mode == MODE_PHYSICS:
-            controller, _ = self.controller_choice()
-            if controller == "planner" and self.assist > 0.0:
-                raise UserError("the planner is fully physical and takes no assist; choose the "
-                                "policy or the key tracker for an assisted bake")
+        from ..core.request import check_assist
+
+        check_assist(self.controller_choice()[0] if self.mode == MODE_PHYSICS else "none",
+                     self.assist)
 
     def controller_choice(self) -> tuple[str, str | None]:
         """(controller, policy file or None for the bundled one)."""

@@ -29,7 +29,7 @@ from .kinematics import forward_kinematics, qpos_to_pose
 from .observation import build_observation
 from .reference import slerp_reference
 from .rotations import heading_angle, wrap_angle
-from .sim import BatchSim, Push, lead_targets, random_pushes
+from .sim import BatchSim, Push, lead_targets, push_seed, random_pushes
 from .support import chest_tilt_deg, unsupported
 
 
@@ -166,20 +166,17 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
     tracking policy without one gets the keys' slerp (the paper's baseline); a keys-only policy
     always sees the keys. Reports are always against the keys. ``seed`` draws the planner's
     samples and, combined with ``random_push_seed``, the random pushes."""
-    if not (np.isfinite(assist) and 0.0 <= assist <= 1.0):
-        raise UserError(f"assist must be between 0 and 1, got {assist}")
+    from .request import check_assist
+
     t_start = time.perf_counter()
     controller = controller or KeyTracker()
     planned = hasattr(controller, "plan")
-    if planned and assist > 0.0:
-        raise UserError("the planner is fully physical: the assist applies to the policy and "
-                         "the key tracker only; set the assist to 0")
+    check_assist("planner" if planned else "stepped", assist)
     humanoid = humanoid or build_humanoid(keys.skeleton)
     duration = float(keys.times_s[-1] - keys.times_s[0])
     schedule = list(pushes or [])
     if random_push_seed is not None:
-        push_seed = np.random.SeedSequence([random_push_seed, seed]).generate_state(1)[0]
-        schedule += random_pushes(int(push_seed), duration)
+        schedule += random_pushes(push_seed(random_push_seed, seed), duration)
     run = _set_up(keys, controller, humanoid, reference, schedule, min_hips_fraction)
     try:
         drive = _planned(run, controller, seed) if planned else _stepped(run, controller, assist)

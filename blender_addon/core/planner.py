@@ -93,7 +93,6 @@ class PlanStats:
     redone_segments: int = 0
     dead_ends_s: list[float] = field(default_factory=list)
     segments: int = 0
-    segment_cost: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -213,7 +212,6 @@ class SamplingPlanner:
                     k = back
                     continue
                 beams.append(beam)
-                stats.segment_cost.append(float(beam.cost.min()))
                 k += 1
                 yield bounds[k] / steps
         finally:

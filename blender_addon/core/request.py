@@ -19,12 +19,21 @@ import numpy as np
 from .errors import UserError
 from .key_spacing import key_spacing
 from .keyframes import Keyframes
-from .sim import Push, random_pushes
+from .sim import Push, push_seed, random_pushes
 
 CONTROLLERS = ("planner", "policy", "tracker")
 """planner: the sampling planner (fully physical, the default); policy: the ONNX policy (fast);
 tracker: PD servos on the reference (no learning, no balance: a baseline)."""
 MIN_BUDGET = 20
+
+
+def check_assist(controller: str, assist: float) -> None:
+    """The assist a controller takes: 0 to 1, and none for the planner (UserError)."""
+    if not (np.isfinite(assist) and 0.0 <= assist <= 1.0):
+        raise UserError(f"assist must be between 0 and 1, got {assist:g}")
+    if controller == "planner" and assist > 0.0:
+        raise UserError("the planner is fully physical and takes no assist; use the policy "
+                        "or the key tracker for an assisted bake")
 
 
 @dataclass(frozen=True)
@@ -69,11 +78,7 @@ class InbetweenRequest:
         if self.controller not in CONTROLLERS:
             raise UserError(f"controller {self.controller!r} is not one of "
                              f"{', '.join(CONTROLLERS)}")
-        if not (np.isfinite(self.assist) and 0.0 <= self.assist <= 1.0):
-            raise UserError(f"assist must be between 0 and 1, got {self.assist:g}")
-        if self.controller == "planner" and self.assist > 0.0:
-            raise UserError("the planner is fully physical and takes no assist; use the policy "
-                             "or the key tracker for an assisted bake")
+        check_assist(self.controller, self.assist)
         if self.budget is not None and (self.controller != "planner" or self.budget < MIN_BUDGET):
             raise UserError(f"a budget (samples per segment, at least {MIN_BUDGET}) applies to "
                              f"the planner only, got {self.budget} for the {self.controller}")
@@ -157,8 +162,8 @@ def request_pushes(request: InbetweenRequest) -> list[Push]:
     if rp is not None:
         if min(rp.interval_s) <= 0 or min(rp.magnitude_n) < 0 or rp.duration_s <= 0:
             raise UserError("random pushes: interval and duration must be > 0, strength ≥ 0")
-        seed = int(np.random.SeedSequence([rp.seed, request.seed]).generate_state(1)[0])
-        pushes += random_pushes(seed, request.keys.duration_s, interval_s=rp.interval_s,
+        pushes += random_pushes(push_seed(rp.seed, request.seed), request.keys.duration_s,
+                                interval_s=rp.interval_s,
                                 magnitude_n=rp.magnitude_n, push_s=rp.duration_s)
     return pushes
 

@@ -63,6 +63,11 @@ class Push:
         return self.start_s <= t_s < self.start_s + self.duration_s
 
 
+def push_seed(random_seed: int, seed: int) -> int:
+    """The random pushes' seed from their own and the run's, independent streams."""
+    return int(np.random.SeedSequence([random_seed, seed]).generate_state(1)[0])
+
+
 def random_pushes(seed: int, duration_s: float, interval_s: tuple[float, float] = (2.0, 4.0),
                   magnitude_n: tuple[float, float] = (150.0, 300.0), push_s: float = 0.2,
                   body: str = "Chest", start_s: float = 1.0) -> list[Push]:
