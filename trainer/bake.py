@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -79,13 +80,17 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
     all); returns the manifest."""
     from blender_addon.core.defaults import default_humanoid
     from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE
+    from blender_addon.core.planner import PlannerConfig
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     manifest = read_manifest(out)
+    planner = asdict(PlannerConfig(samples=budget))
+    planner.pop("threads")  # the result is the same on any number
     made_with = {"humanoid_hash": default_humanoid().model_hash, "budget": budget,
                  "seed": seed, "interval_s": list(interval_s),
-                 "kinematic_hash": _file_hash(Path(kinematic_file or DEFAULT_KINEMATIC_FILE))}
+                 "kinematic_hash": _file_hash(Path(kinematic_file or DEFAULT_KINEMATIC_FILE)),
+                 "planner": json.loads(json.dumps(planner))}
     if manifest.get("made_with", made_with) != made_with:
         raise ValueError(f"{out} holds a bake made with {manifest['made_with']}; this one "
                          f"would be {made_with}: bake into another folder")
