@@ -100,7 +100,6 @@ class PlanResult:
     qpos: np.ndarray  # [steps + 1, nq] at every control step, from the start state
     qvel: np.ndarray  # [steps + 1, nv]
     ctrl: np.ndarray  # [steps * substeps, nu + xfrc]: the controls that reproduce it
-    fallen: np.ndarray  # [steps] bool, after each control step
     stats: PlanStats
 
 
@@ -338,16 +337,14 @@ def _best_of(a: _Beam, b: _Beam, kept: int) -> _Beam:
 def _trace(beams: list[_Beam], ncontrol: int, stats: PlanStats) -> PlanResult:
     """Follow the parent links back from the cheapest final state."""
     i = int(np.argmin(beams[-1].cost))
-    qpos, qvel, fallen, ctrl = [], [], [], []
+    qpos, qvel, ctrl = [], [], []
     for beam in reversed(beams[1:]):
         qpos.append(beam.qpos[i])
         qvel.append(beam.qvel[i])
-        fallen.append(beam.fallen[i])
         ctrl.append(beam.ctrl[i])
         i = int(beam.parent[i])
     first = beams[0]
     return PlanResult(np.concatenate([first.qpos[0], *reversed(qpos)]),
                       np.concatenate([first.qvel[0], *reversed(qvel)]),
                       np.concatenate(list(reversed(ctrl))) if ctrl else np.zeros((0, ncontrol)),
-                      np.concatenate(list(reversed(fallen))) if fallen else np.zeros(0, bool),
                       stats)
