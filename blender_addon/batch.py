@@ -107,17 +107,10 @@ def options_from_args(args: argparse.Namespace, settings=None):
     from .blender.bake_options import POLICY_AUTO, POLICY_TRACKER, BakeOptions, PushSpec
     from .blender.mapping_logic import preset_from_json
     from .blender.props import mapping_dict
-    from .cli_args import controller_choice, parse_push
+    from .cli_args import controller_choice, parse_push, refuse_physics_options
 
     if args.mode == "kinematic":
-        physics_only = [name for name, used in (
-            ("--push", args.push), ("--random-pushes", args.random_pushes is not None),
-            ("--assist", args.assist != 0.0), ("--policy", args.policy is not None),
-            ("--controller", args.controller is not None), ("--budget", args.budget is not None),
-            ("--reference", args.reference is not None)) if used]
-        if physics_only:
-            raise _user_error()(f"{', '.join(physics_only)} only apply to --mode physics; the "
-                             "kinematic mode simulates nothing")
+        refuse_physics_options(args)
     elif args.kinematic_model is not None and args.reference != "kinematic":
         raise _user_error()("--kinematic-model only applies to --mode kinematic or --reference "
                          "kinematic")

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli_args import PUSH_HELP, add_controller_options, controller_choice, parse_push
+from .cli_args import (PUSH_HELP, add_controller_options, controller_choice, parse_push,
+                       refuse_physics_options)
 from .core.errors import UserError
 
 
@@ -61,16 +62,7 @@ def run_kinematic_cli(args: argparse.Namespace) -> int:
     from .core.keyframes import keys_every
     from .core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel, KinematicModelError
 
-    physics_only = [name for name, used in (("--push", args.push),
-                                            ("--random-pushes", args.random_pushes is not None),
-                                            ("--assist", args.assist != 0.0),
-                                            ("--policy", args.policy is not None),
-                                            ("--controller", args.controller is not None),
-                                            ("--budget", args.budget is not None),
-                                            ("--reference", args.reference is not None)) if used]
-    if physics_only:
-        raise UserError(f"{', '.join(physics_only)} only apply to --mode physics; the "
-                         "kinematic mode simulates nothing")
+    refuse_physics_options(args)
     path = args.kinematic_model or DEFAULT_KINEMATIC_FILE
     if args.kinematic_model is None and not path.is_file():
         raise KinematicModelError(f"--mode kinematic needs a model file: the bundled {path} is "

@@ -46,6 +46,18 @@ def add_controller_options(p) -> None:
                         "cost grows linearly, robustness too)")
 
 
+def refuse_physics_options(args) -> None:
+    """--mode kinematic simulates nothing: name every physics option given with it."""
+    given = [name for name, used in (
+        ("--push", args.push), ("--random-pushes", args.random_pushes is not None),
+        ("--assist", args.assist != 0.0), ("--policy", args.policy is not None),
+        ("--controller", args.controller is not None), ("--budget", args.budget is not None),
+        ("--reference", args.reference is not None)) if used]
+    if given:
+        raise UserError(f"{', '.join(given)} only apply to --mode physics; the kinematic mode "
+                        "simulates nothing")
+
+
 def controller_choice(controller: str | None, policy: str | None) -> tuple[str, str | None]:
     """(controller, policy file) from --controller and --policy: --policy FILE alone picks the
     policy, --policy none the key tracker; neither: the planner."""

@@ -56,13 +56,14 @@ def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threa
     assert not np.array_equal(one.root_pos_m, other.root_pos_m)
 
 
-def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s):
+@pytest.mark.parametrize("config", [PlannerConfig(samples=30),
+                                    PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0)])
+def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s, config):
     keys, reference = walk_2s
     humanoid = default_humanoid()
-    planner = SamplingPlanner(humanoid, PlannerConfig(samples=30))
+    planner = SamplingPlanner(humanoid, config)
     steps = int(round(keys.duration_s * CONTROL_HZ))
     from blender_addon.core.features import reference_qpos_qvel
-    from blender_addon.core.reference import slerp_reference  # noqa: F401  (the engine's own)
     from blender_addon.core.sim import BatchSim
 
     sim = BatchSim(humanoid, 1, threads=1)
@@ -77,7 +78,23 @@ def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls
                                       plan.ctrl[None])
     replayed = state[0, planner.substeps - 1::planner.substeps, 1:1 + planner.model.nq]
     assert plan.ctrl.shape[0] == steps * planner.substeps
+    assert plan.stats.key_retries == 2 * config.key_retries  # tolerance 0: both keys, each time
     np.testing.assert_array_equal(replayed, plan.qpos[1:])
+
+
+def test_replanning_missed_keys_brings_the_root_closer_to_them(walk_2s):
+    keys, reference = walk_2s
+
+    def key_root_m(**kwargs):
+        planner = SamplingPlanner(default_humanoid(), PlannerConfig(samples=30, **kwargs))
+        report = inbetween(keys, controller=planner, humanoid=default_humanoid(),
+                           reference=reference).report.to_dict()
+        return report["mean_key_root_error_m"], report["planner"]["key_retries"]
+
+    plain, none = key_root_m()
+    retried, count = key_root_m(key_retries=3, key_tolerance_m=0.02)
+    assert none == 0 and count > 0
+    assert retried < plain
 
 
 def test_the_planner_stays_up_where_pd_on_the_same_reference_falls():

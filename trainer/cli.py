@@ -58,15 +58,15 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", type=Path, required=True, help="policy file to write (.onnx)")
     ev = sub.add_parser("evaluate", help="in-between clips with the engine; metrics.json and "
                         "plots (Figure 3: reward over normalised time between keys)")
-    ev.add_argument("--policy", required=True, help="ONNX policy file, or 'baseline' (the "
-                    "non-learned key tracker)")
+    ev.add_argument("--policy", required=True, help="ONNX policy file, 'planner' (the "
+                    "sampling planner) or 'baseline' (the non-learned key tracker)")
     ev.add_argument("--data", required=True, help="cache (.npz), folder of .bvh, or one .bvh")
     ev.add_argument("--interval", type=float, default=1.0, help="seconds between keys (1.0)")
     ev.add_argument("--pushes", default=None, metavar="SPEC", help="'none', 'random:SEED' "
                     "(150–300 N on the chest, 0.2 s, every 2–4 s) or push specs joined by ';' "
                     "(TIME_S:BODY:DX,DY,DZ:NEWTONS[:DURATION_S])")
     ev.add_argument("--baseline", default="tracker", help="comparison: 'tracker' (key "
-                    "tracker), a tracking-policy ONNX file (fed interpolated keys), or 'none'")
+                    "tracker), 'planner', a policy ONNX file, or 'none'")
     ev.add_argument("--split", default="", help="evaluate only this split file's validation "
                     "clips (or the --set chosen)")
     ev.add_argument("--set", default="validation", dest="split_set",
@@ -78,6 +78,8 @@ def _parser() -> argparse.ArgumentParser:
                     "'cmu' in metrics.json")
     ev.add_argument("--assist", type=float, default=0.0, metavar="A",
                     help="pelvis assist 0..1 for both controllers (0: the quality figures)")
+    ev.add_argument("--budget", type=int, default=None, metavar="SAMPLES",
+                    help="the planner's samples per 0.1 s segment (default: its own)")
     ev.add_argument("--reference", choices=("slerp", "kinematic"), default="slerp",
                     help="dense motion a tracking controller (the key tracker, a tracking "
                          "policy) follows: the keys' slerp (the paper's baseline) or the learned "
@@ -258,7 +260,7 @@ def cmd_evaluate(args) -> int:
                  args.split, args.max_clips, args.seed, progress=_progress("evaluate"),
                  kinematic_model=args.kinematic_model, min_seconds=args.min_seconds,
                  assist=args.assist, reference=args.reference, split_set=args.split_set,
-                 cmu=args.cmu)
+                 cmu=args.cmu, budget=args.budget)
     for label, part in ((m.get("split_set") or "", m), ("cmu", m.get("cmu") or {})):
         for role in ("policy", "baseline"):
             if isinstance(part.get(role), dict):  # "baseline" is None with --policy baseline

@@ -1,13 +1,13 @@
-"""``trainer evaluate``: run the core's in-between engine over clips, write metrics and plots.
+"""``trainer evaluate``: run the core's in-between request over clips, write metrics and plots.
 
-Keys every ``interval`` seconds are taken from each clip; the policy (an exported ONNX file, or
-"baseline": the core's non-learned key tracker) in-betweens them, and so does the comparison
-baseline (the key tracker, or a trained tracking policy). A controller whose spec says
-``observation = "tracking"`` is fed the keys' linear/slerp interpolation as dense keys (it was
-trained on dense reference frames), as the paper's baseline. Writes ``metrics.json`` (per clip
-and aggregated, for the policy and the baseline) and PNG plots, among them ``figure3.png``.
-Given a kinematic model (issue 7), ``metrics.json`` also holds its figures beside slerp on the
-same clips under "kinematic" (``trainer.kinematic.evaluate``).
+Keys every ``interval`` seconds are taken from each clip; the controller (an exported ONNX
+policy file, "planner": the sampling planner, or "tracker"/"baseline": the key tracker)
+in-betweens them, and so does the comparison baseline, each as one ``core.request`` run: the
+same choices of reference, pushes and seeds as the add-on's. ``reference`` "slerp" feeds a
+tracking policy the keys' interpolation (the paper's baseline). Writes ``metrics.json`` (per
+clip and aggregated, for the policy and the baseline) and PNG plots, among them
+``figure3.png``. Given a kinematic model, ``metrics.json`` also holds its figures beside slerp
+on the same clips under "kinematic" (``trainer.kinematic.evaluate``).
 """
 
 from __future__ import annotations
@@ -19,23 +19,26 @@ from pathlib import Path
 import numpy as np
 
 from blender_addon.core.clip import CanonicalClip
-from blender_addon.core.controllers import KeyTracker, OnnxPolicy
-from blender_addon.core.defaults import default_humanoid, expected_spec
-from blender_addon.core.engine import inbetween
+from blender_addon.core.defaults import default_humanoid
+from blender_addon.core.engine import inbetween_result
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematics import QposLayout
-from blender_addon.core.reference import engine_reference
+from blender_addon.core.request import InbetweenRequest, RandomPushes, load_policy, run
 
 from .data import ClipSet, held_out_names, load_clips, load_cmu, read_split
 from .data import split_set as names_of_set
 from .metrics import aggregate, binned_curve, clip_metrics, phase_of_frames
 
 
-def make_controller(which: str):
-    """"baseline"/"tracker": the key tracker; otherwise an ONNX policy file (validated)."""
+def controller_fields(which: str, budget: int | None = None) -> dict:
+    """The request's controller for "baseline"/"tracker" (the key tracker), "planner", or an
+    ONNX policy file (checked against this build's contract here, before any clip runs)."""
     if which in ("baseline", "tracker"):
-        return KeyTracker()
-    return OnnxPolicy(which, expected_spec(default_humanoid()))
+        return {"controller": "tracker"}
+    if which == "planner":
+        return {"controller": "planner", "budget": budget}
+    load_policy(which)
+    return {"controller": "policy", "policy_file": str(which)}
 
 
 def parse_pushes(spec: str | None):
@@ -54,19 +57,18 @@ def parse_pushes(spec: str | None):
     return [parse_push(s) for s in spec.split(";") if s.strip()], None
 
 
-def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, model, layout,
-             assist=0.0, kinematic=None):
+def run_clip(name, root, rot, fields, interval_s, pushes, push_seed, seed, model, layout,
+             assist=0.0, reference="slerp", kinematic_model=None):
     humanoid = default_humanoid()
     clip = CanonicalClip(root, rot, 30.0, humanoid.skeleton, name)
     keys = keys_every(clip, interval_s)
     key_frames = np.round(keys.times_s * 30).astype(int)
-    # a tracking controller follows a dense reference: the learned one if given (as the add-on
-    # builds it, with its fallback), else the engine's default (the keys' slerp for a tracking
-    # policy, as the paper's baseline)
-    reference = engine_reference(keys, "kinematic", kinematic)[0] if kinematic is not None else None
+    request = InbetweenRequest(
+        keys, **fields, reference=reference, kinematic_model_file=kinematic_model,
+        assist=assist, pushes=tuple(pushes), seed=seed,
+        random_pushes=RandomPushes(push_seed) if push_seed is not None else None)
     t0 = time.perf_counter()
-    res = inbetween(keys, controller=controller, reference=reference, humanoid=humanoid,
-                    pushes=pushes, random_push_seed=push_seed, seed=seed, assist=assist)
+    res = inbetween_result(run(request))
     wall = time.perf_counter() - t0
     sim = res.sim_clip
     n = sim.num_frames
@@ -75,7 +77,7 @@ def run_clip(name, root, rot, controller, interval_s, pushes, push_seed, seed, m
                                    sim.root_pos_m, sim.local_quat_wxyz, root[:n], rot[:n],
                                    slerp_root, slerp_rot)
     rep = res.report
-    figures.update(clip=name, fell=rep.fell, fall_time_s=rep.fall_times_s[0] if rep.fell else None,
+    figures.update(clip=name, controller=rep.controller, fell=rep.fell, fall_time_s=rep.fall_times_s[0] if rep.fell else None,
                    wall_time_s=wall, realtime_factor=(n - 1) / 30.0 / max(wall, 1e-9))
     return figures, reward, phase_of_frames(key_frames, n)
 
@@ -100,10 +102,11 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
              max_clips: int = 0, seed: int = 0, progress=None, min_seconds: float = 0.0,
              kinematic_model: str | None = None, assist: float = 0.0,
              reference: str = "slerp", split_set: str = "validation",
-             cmu: str | Path | None = None) -> dict:
+             cmu: str | Path | None = None, budget: int | None = None) -> dict:
     """``split_set``: which set of ``split`` to evaluate (validation, heldout_styles,
     training). ``cmu``: a folder (or cache) of CMU clips evaluated the same way and reported
-    separately under "cmu"."""
+    separately under "cmu". ``budget``: the planner's samples per segment (None: its
+    default)."""
     clips: ClipSet = load_clips(data)
     every = clips
     if split:
@@ -122,18 +125,13 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
     clips = usable(clips, f"{data} (split {split or 'none'}, set {split_set})")
     cmu_clips = usable(load_cmu(cmu), str(cmu)) if cmu else None
     push_list, push_seed = parse_pushes(pushes)
-    runs = {"policy": make_controller(policy)}
+    runs = {"policy": controller_fields(policy, budget)}
     if policy not in ("baseline", "tracker") and baseline != "none":
-        runs["baseline"] = make_controller(baseline)
+        runs["baseline"] = controller_fields(baseline, budget)
     humanoid = default_humanoid()
     model = humanoid.compile()
     layout = QposLayout.of(humanoid, model)
-    learned = None
-    if reference == "kinematic":
-        from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
-
-        learned = KinematicModel(kinematic_model or DEFAULT_KINEMATIC_FILE)
-    elif reference != "slerp":
+    if reference not in ("slerp", "kinematic"):
         raise ValueError(f"--reference must be slerp or kinematic, got {reference!r}")
     def run_set(c: ClipSet) -> dict:
         results = {}
@@ -141,7 +139,8 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
         for role, i in (progress(work) if progress else work):
             fig, reward, phase = run_clip(c.names[i], c.root_pos_m[i], c.local_quat_wxyz[i],
                                           runs[role], interval_s, push_list, push_seed, seed,
-                                          model, layout, assist, learned)
+                                          model, layout, assist, reference,
+                                          kinematic_model if reference == "kinematic" else None)
             r = results.setdefault(role, {"per_clip": [], "reward": [], "phase": []})
             r["per_clip"].append(fig)
             r["reward"].append(reward)
@@ -158,11 +157,13 @@ def evaluate(policy: str, data: str, out: str | Path, interval_s: float = 1.0,
 
     results = run_set(clips)
     metrics = {"policy": policy, "baseline": baseline if "baseline" in runs else None,
-               "controllers": {role: runs[role].name for role in runs},
+               "controllers": {role: results[role]["per_clip"][0]["controller"]
+                               for role in runs},
                "interval_s": interval_s, "pushes": pushes or "none", "seed": seed,
                "data": str(data), "split": split or None,
                "split_set": split_set if split else None, "cmu": None,
-               "min_seconds": min_seconds, "assist": assist, "reference": reference}
+               "min_seconds": min_seconds, "assist": assist, "reference": reference,
+               "budget": budget}
     metrics |= summary(results)
     if cmu_clips is not None:  # the cross-dataset set, on its own
         metrics["cmu"] = {"data": str(cmu), **summary(run_set(cmu_clips))}

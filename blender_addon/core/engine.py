@@ -68,6 +68,8 @@ class InbetweenReport:
             "control_steps": self.control_steps, "max_penetration_m": self.max_penetration_m,
             "keys": [vars(k) for k in self.keys], "pushes": [vars(p) for p in self.pushes],
             "mean_key_mpjpe_m": float(np.mean([k.mpjpe_m for k in self.keys[1:]] or [0.0])),
+            "mean_key_root_error_m": float(np.mean([k.root_error_m for k in self.keys[1:]]
+                                                   or [0.0])),
             **self.extra,
         }
 
@@ -285,6 +287,7 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
                          "kept_states": planner.config.kept_states(),
                          "samples": st.samples, "segments": st.segments,
                          "backtracks": st.backtracks, "redone_segments": st.redone_segments,
+                         "key_retries": st.key_retries,
                          "physics_steps": st.physics_steps, "dead_ends_s": st.dead_ends_s}}
     return _Motion(plan.qpos, plan.qvel, falls, max_pen, np.zeros(steps), extra)
 

@@ -69,6 +69,11 @@ class PlannerConfig:
     pushes rarely need more than 3; a pushed 5 s turn needed 10-16 to stay up."""
     backtrack_growth: float = 2.0
     """Samples multiply by this on each retry of the same stretch (up to 8×)."""
+    key_tolerance_m: float = 0.05
+    """A key whose root the cheapest kept state misses by more than this (m) is replanned
+    from the previous key, up to ``key_retries`` times; the best attempt is kept."""
+    key_retries: int = 0
+    """Replans per key (0: none); each costs the key interval's planning again."""
     spike_factor: float = 4.0
     """A segment costing more than this × the median of the last 10 is redone with 2× samples."""
     offset_ramp_steps: int = 1
@@ -93,6 +98,7 @@ class PlanStats:
     redone_segments: int = 0
     dead_ends_s: list[float] = field(default_factory=list)
     segments: int = 0
+    key_retries: int = 0
 
 
 @dataclass
@@ -195,6 +201,7 @@ class SamplingPlanner:
         beams: list[_Beam] = [root]
         stats = PlanStats()
         retries: dict[int, int] = {}
+        keys = _KeyRetries(self.config, key_steps, seg, runner.ref.qpos, self.layout)
         try:
             k = 0
             while k < len(bounds) - 1:
@@ -208,10 +215,11 @@ class SamplingPlanner:
                     stats.backtracks += 1
                     stats.dead_ends_s.append(round(bounds[k + 1] / 30, 2))
                     del beams[back + 1:]
+                    keys.forget_after(back)
                     k = back
                     continue
                 beams.append(beam)
-                k += 1
+                k = keys.after_segment(k, beams, stats)
                 yield bounds[k] / steps
         finally:
             runner.close()
@@ -324,6 +332,50 @@ class _Runner:
         keep = np.argsort(cost, kind="stable")[:p.config.kept_states()]
         return _Beam(state[keep, -1], new[keep], parent[keep], cost[keep], qpos[keep],
                      qvel[keep], fallen[keep], ctrl[keep])
+
+
+class _KeyRetries:
+    """Replans a key interval whose key the plan misses, keeping the best of the attempts."""
+
+    def __init__(self, config: PlannerConfig, key_steps, seg: int, ref_qpos: np.ndarray,
+                 layout):
+        self.config, self.ref_qpos, self.seg = config, ref_qpos, seg
+        self.key_steps = {int(s) // seg: int(s) for s in np.asarray(key_steps, dtype=int)}
+        order = sorted(self.key_steps)
+        self.start = {kk: (order[i - 1] + 1 if i else 0) for i, kk in enumerate(order)}
+        self.root = layout.qpos_adr["Hips"]
+        self.tries: dict[int, int] = {}
+        self.best: dict[int, tuple[float, list[_Beam]]] = {}
+
+    def forget_after(self, k: int) -> None:
+        """Attempts that start after segment ``k`` no longer start from the kept plan."""
+        self.best = {kk: v for kk, v in self.best.items() if self.start[kk] <= k}
+
+    def miss_m(self, kk: int, beam: _Beam, seg_start: int) -> float:
+        i = int(np.argmin(beam.cost))
+        step = self.key_steps[kk]
+        r = self.root
+        return float(np.linalg.norm(beam.qpos[i, step - seg_start, r:r + 3]
+                                    - self.ref_qpos[step, r:r + 3]))
+
+    def after_segment(self, k: int, beams: list[_Beam], stats: PlanStats) -> int:
+        """The next segment to plan after segment ``k`` was appended to ``beams``."""
+        if k not in self.key_steps or self.config.key_retries <= 0:
+            return k + 1
+        start = self.start[k]
+        miss = self.miss_m(k, beams[-1], k * self.seg)
+        best = self.best.get(k)
+        if best is None or miss < best[0]:
+            self.best[k] = best = (miss, beams[start + 1:])
+        tries = self.tries.get(k, 0)
+        if miss > self.config.key_tolerance_m and tries < self.config.key_retries:
+            self.tries[k] = tries + 1
+            stats.key_retries += 1
+            del beams[start + 1:]
+            return start
+        beams[start + 1:] = best[1]
+        del self.best[k]
+        return k + 1
 
 
 def _best_of(a: _Beam, b: _Beam, kept: int) -> _Beam:

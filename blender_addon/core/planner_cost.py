@@ -19,7 +19,7 @@ import numpy as np
 from .humanoid import FOOT_GEOMS, HumanoidModel
 from .kinematics import QposLayout
 from .reward import JOINT_WEIGHT
-from .rotations import quat_rotate
+from .rotations import heading_angle, quat_rotate, wrap_angle
 from .skeleton import JOINT_NAMES
 
 COST_EE = ("Hand_L", "Hand_R", "Foot_L", "Foot_R")
@@ -43,6 +43,8 @@ class CostWeights:
     """× (|Δ pelvis up|² + 4 Δ head height²)."""
     root_world: float = 50.0
     """× (|Δ root xy|² + 0.1 |Δ root xy velocity|²): without it the root drifts behind."""
+    heading: float = 0.0
+    """× (yaw error of the pelvis)²: heading errors turn into sideways drift."""
     fall: float = 1000.0
     """Per control step spent fallen."""
     key_root: float = 300.0
@@ -139,30 +141,38 @@ class StepCost:
         head_z = sim.sensors[..., s.head][..., 2]
         return touching | (hips_z < self.min_hips_m) | (head_z < self.min_head_m)
 
-    def __call__(self, sim: Readings, ref: Readings, at_key: np.ndarray) -> np.ndarray:
-        """Cost [...] of ``sim`` against ``ref`` (broadcast over leading axes); ``at_key`` bool,
-        broadcastable: which control steps fall on a key."""
+    def terms(self, sim: Readings, ref: Readings) -> dict[str, np.ndarray]:
+        """Each weighted term of the per-step cost (without the key-time terms), [...]."""
         w, s, r = self.w, self.s, self.root_adr
-        pose = self.pose_error(sim, ref)
         qs, qr = sim.qpos[..., r + 3:r + 7], ref.qpos[..., r + 3:r + 7]
         root_dot = np.clip(np.abs(np.sum(qs * qr, axis=-1)), 0.0, 1.0)
-        root_rot = (2.0 * np.arccos(root_dot)) ** 2
         ee_s = sim.sensors[..., s.ee].reshape(sim.sensors.shape[:-1] + (len(COST_EE), 3))
         ee_r = ref.sensors[..., s.ee].reshape(ref.sensors.shape[:-1] + (len(COST_EE), 3))
         com_s, com_r = sim.sensors[..., s.com], ref.sensors[..., s.com]
-        ee_height = np.sum((ee_s[..., 2] - ee_r[..., 2]) ** 2, axis=-1)
         rel = (ee_s - com_s[..., None, :])[..., :2] - (ee_r - com_r[..., None, :])[..., :2]
-        balance = np.sum(rel**2, axis=(-1, -2))
-        com = (np.sum((com_s - com_r) ** 2, axis=-1) + 0.1 * np.sum(
-            (sim.sensors[..., s.com_vel] - ref.sensors[..., s.com_vel]) ** 2, axis=-1))
         z = np.array([0.0, 0.0, 1.0])
         up = np.sum((quat_rotate(qs, z) - quat_rotate(qr, z)) ** 2, axis=-1)
         head = (sim.sensors[..., s.head][..., 2] - ref.sensors[..., s.head][..., 2]) ** 2
         v = self.root_vel_adr
-        root_xy = (np.sum((sim.qpos[..., r:r + 2] - ref.qpos[..., r:r + 2]) ** 2, axis=-1)
-                   + 0.1 * np.sum((sim.qvel[..., v:v + 2] - ref.qvel[..., v:v + 2]) ** 2, axis=-1))
+        return {
+            "pose": w.pose * self.pose_error(sim, ref),
+            "root_rot": w.root_rot * (2.0 * np.arccos(root_dot)) ** 2,
+            "ee_height": w.ee_height * np.sum((ee_s[..., 2] - ee_r[..., 2]) ** 2, axis=-1),
+            "balance": w.balance * np.sum(rel**2, axis=(-1, -2)),
+            "com": w.com * (np.sum((com_s - com_r) ** 2, axis=-1) + 0.1 * np.sum(
+                (sim.sensors[..., s.com_vel] - ref.sensors[..., s.com_vel]) ** 2, axis=-1)),
+            "upright": w.upright * (up + 4.0 * head),
+            "root_world": w.root_world * (
+                np.sum((sim.qpos[..., r:r + 2] - ref.qpos[..., r:r + 2]) ** 2, axis=-1)
+                + 0.1 * np.sum((sim.qvel[..., v:v + 2] - ref.qvel[..., v:v + 2]) ** 2, axis=-1)),
+            "heading": w.heading * wrap_angle(heading_angle(qs) - heading_angle(qr)) ** 2,
+            "fall": w.fall * self.fallen(sim),
+        }
+
+    def __call__(self, sim: Readings, ref: Readings, at_key: np.ndarray) -> np.ndarray:
+        """Cost [...] of ``sim`` against ``ref`` (broadcast over leading axes); ``at_key`` bool,
+        broadcastable: which control steps fall on a key."""
+        r = self.root_adr
+        cost = sum(self.terms(sim, ref).values())
         key_root = np.sum((sim.qpos[..., r:r + 3] - ref.qpos[..., r:r + 3]) ** 2, axis=-1)
-        cost = (w.pose * pose + w.root_rot * root_rot + w.ee_height * ee_height
-                + w.balance * balance + w.com * com + w.upright * (up + 4.0 * head)
-                + w.root_world * root_xy + w.fall * self.fallen(sim))
-        return cost + at_key * (w.key_root * key_root + w.key_pose * pose)
+        return cost + at_key * (self.w.key_root * key_root + self.w.key_pose * self.pose_error(sim, ref))
