@@ -1,6 +1,6 @@
 """Markdown table of kinematic models beside slerp and the mocap, set by set, from the
 ``metrics.json`` files that ``python -m trainer kinematic evaluate ... --set ... --cmu ...``
-wrote (issue 13: held-out styles and CMU reported separately).
+wrote (held-out styles and CMU reported separately).
 
     python scripts/kinematic_table.py shipped=runs/eval_shipped/metrics.json \
         new=runs/eval_new/metrics.json [--sets heldout_styles cmu ...]

@@ -1,7 +1,7 @@
 """Measure the sampling planner on whole BVH clips, keys every 1 s, fully physical.
 
     python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
-        [--random-pushes SEED] [--out results.json]
+        [--key-retries N] [--seed N] [--random-pushes SEED] [--out results.json]
 
 Per clip: falls, key MPJPE and key root error, in-between MPJPE against the mocap and the keys'
 slerp's, foot skate and jerk against the mocap's, penetration, wall time and physics steps;
@@ -33,7 +33,7 @@ from blender_addon.core.reference import engine_reference, slerp_reference  # no
 
 
 def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
-                  push_seed: int | None, model: KinematicModel) -> dict:
+                  push_seed: int | None, model: KinematicModel, seed: int = 0) -> dict:
     clip = load_bvh_clip(path).clip
     if seconds is not None:
         n = min(clip.num_frames, int(round(seconds * clip.fps)) + 1)
@@ -44,7 +44,7 @@ def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
     reference, kind, _ = engine_reference(keys, "kinematic", model)
     t0 = time.perf_counter()
     res = inbetween(keys, controller=SamplingPlanner(humanoid, config), humanoid=humanoid,
-                    reference=reference, random_push_seed=push_seed)
+                    reference=reference, random_push_seed=push_seed, seed=seed)
     wall = time.perf_counter() - t0
     rep = res.report.to_dict()
     truth = clip.resampled(30.0)  # every figure at 30 fps, whatever the file's rate
@@ -61,7 +61,9 @@ def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
             "skate_mm_per_frame": got["skate_mm_per_frame"],
             "mocap_skate_mm_per_frame": mocap["skate_mm_per_frame"],
             "jerk_m_per_s3": got["jerk_m_per_s3"], "mocap_jerk_m_per_s3": mocap["jerk_m_per_s3"],
-            "max_penetration_mm": rep["max_penetration_m"] * 1000, "wall_s": wall,
+            "max_penetration_mm": rep["max_penetration_m"] * 1000,
+            "penetration_mm_mean": got["penetration_mm_mean"],
+            "mocap_penetration_mm_mean": mocap["penetration_mm_mean"], "wall_s": wall,
             **rep["planner"]}
 
 
@@ -74,6 +76,7 @@ def summary(rows: list[dict]) -> dict:
             "skate_over_mocap": mean("skate_mm_per_frame") / mean("mocap_skate_mm_per_frame"),
             "jerk_over_mocap": mean("jerk_m_per_s3") / mean("mocap_jerk_m_per_s3"),
             "max_penetration_mm": max(r["max_penetration_mm"] for r in rows),
+            "mean_penetration_mm": mean("penetration_mm_mean"),
             "wall_s_per_motion_s": sum(r["wall_s"] for r in rows)
             / sum(r["duration_s"] for r in rows),
             "physics_steps_per_motion_s": sum(r["physics_steps"] for r in rows)
@@ -85,17 +88,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("clips", nargs="+", type=Path)
     p.add_argument("--samples", type=int, default=PlannerConfig().samples)
     p.add_argument("--noise", type=float, default=PlannerConfig().noise_scale)
+    p.add_argument("--key-retries", type=int, default=PlannerConfig().key_retries)
+    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
     p.add_argument("--random-pushes", type=int, default=None, metavar="SEED")
     p.add_argument("--kinematic-model", type=Path, default=DEFAULT_KINEMATIC_FILE,
                    help="the learned reference's model (default: the bundled one)")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
-    config = PlannerConfig(samples=args.samples, noise_scale=args.noise)
+    config = PlannerConfig(samples=args.samples, noise_scale=args.noise,
+                           key_retries=args.key_retries)
     model = KinematicModel(args.kinematic_model)
     rows = []
     for path in args.clips:
-        row = evaluate_clip(path, config, args.seconds, args.random_pushes, model)
+        row = evaluate_clip(path, config, args.seconds, args.random_pushes, model, args.seed)
         rows.append(row)
         print(f"{row['clip']}: {row['duration_s']:.1f} s, falls {row['fall_times_s'] or 'none'}, "
               f"key {100 * row['key_mpjpe_m']:.1f} cm (root {100 * row['key_root_error_m']:.1f}), "

@@ -16,7 +16,9 @@ GATES = (  # (summary key, label, gate, format)
     ("inbetween_over_slerp", "in-between MPJPE / slerp's", 1.3, "{:.2f}"),
     ("skate_over_mocap", "foot skate / mocap's", 1.5, "{:.2f}"),
     ("jerk_over_mocap", "jerk / mocap's", 1.5, "{:.2f}"),
-    ("max_penetration_mm", "penetration (deepest contact)", 5.0, "{:.1f} mm"),
+    ("mean_penetration_mm", "penetration (mean per frame, soles below the floor)", 5.0,
+     "{:.1f} mm"),
+    ("max_penetration_mm", "penetration (deepest contact of the clip)", 5.0, "{:.1f} mm"),
 )
 
 
@@ -40,7 +42,7 @@ def gates(sets: dict[str, dict], pushed: dict[str, dict]) -> str:
     out.append(falls_row("falls, random pushes", 0.10, pushed))
     for key, label, gate, fmt in GATES:
         cells = [f"{fmt.format(sets[n]['summary'][key])}: {_verdict(sets[n]['summary'][key], gate)}"
-                 for n in names]
+                 if key in sets[n]["summary"] else "—" for n in names]
         out.append(f"| {label} | ≤ {fmt.format(gate)} | " + " | ".join(cells) + " |")
     cells = [f"{sets[n]['summary']['physics_steps_per_motion_s']:.0f}" for n in names]
     out.append("| physics steps per second of motion | — | " + " | ".join(cells) + " |")
@@ -49,8 +51,8 @@ def gates(sets: dict[str, dict], pushed: dict[str, dict]) -> str:
 
 def per_clip(data: dict) -> str:
     out = ["| clip | s | falls at | key MPJPE cm | key root cm | in-between cm (slerp) | "
-           "skate mm/frame (mocap) | jerk m/s³ (mocap) | max penetration mm | backtracks | "
-           "wall s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "skate mm/frame (mocap) | jerk m/s³ (mocap) | penetration mean / deepest mm | "
+           "backtracks | key replans | wall s |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in data["rows"]:
         falls = ", ".join(f"{t:.1f}" for t in r["fall_times_s"]) or "—"
         out.append(
@@ -58,9 +60,14 @@ def per_clip(data: dict) -> str:
             f"{100 * r['key_root_error_m']:.1f} | {100 * r['inbetween_mpjpe_m']:.1f} "
             f"({100 * r['slerp_inbetween_mpjpe_m']:.1f}) | {r['skate_mm_per_frame']:.1f} "
             f"({r['mocap_skate_mm_per_frame']:.1f}) | {r['jerk_m_per_s3']:.0f} "
-            f"({r['mocap_jerk_m_per_s3']:.0f}) | {r['max_penetration_mm']:.1f} | "
-            f"{r['backtracks']} | {r['wall_s']:.0f} |")
+            f"({r['mocap_jerk_m_per_s3']:.0f}) | {_penetration(r)} | "
+            f"{r['backtracks']} | {r.get('key_retries', 0)} | {r['wall_s']:.0f} |")
     return "\n".join(out)
+
+
+def _penetration(row: dict) -> str:
+    mean = row.get("penetration_mm_mean")
+    return ("" if mean is None else f"{mean:.1f} / ") + f"{row['max_penetration_mm']:.1f}"
 
 
 def _named(items: list[str]) -> dict[str, dict]:

@@ -12,6 +12,8 @@ from blender_addon.core.keyframes import Keyframes, keys_every
 from blender_addon.core.rotations import axis_angle_from_quat, quat_conj, quat_mul
 from blender_addon.core.sim import Push
 
+BANDAI_DIR = DATA / "bandai"
+
 LONG_WALKS = [BANDAI_10S, DATA / "bandai" / "dataset-2_walk_elderly_001.bvh",
               DATA / "bandai" / "dataset-2_walk_elderly_016.bvh"]
 
@@ -121,3 +123,20 @@ def test_a_key_too_far_for_a_run_gets_a_later_frame_suggested(keys_10s):
 def test_assist_outside_zero_to_one_is_rejected(keys_10s):
     with pytest.raises(ValueError, match="between 0 and 1"):
         inbetween(keys_10s, assist=1.5)
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in BANDAI_DIR.glob("*.bvh")))
+def test_ordinary_mocap_keys_get_no_feasibility_suggestion_even_when_the_controller_fails(name):
+    """Keys of real walks, turns and runs never exceed what the data shows; a controller that
+    missed every key by a metre is the controller's failure, not the keys'."""
+    from blender_addon.core.assist import feasibility
+
+    keys = keys_every(load_bvh_clip(BANDAI_DIR / name).clip, 1.0)
+    k = len(keys.times_s)
+    frames = np.round(keys.times_s * 30).astype(int)
+    missed = np.full(k, 1.0)
+    for assist_bw in (np.zeros(frames[-1]), np.full(frames[-1], 0.4)):
+        out = feasibility(frames, keys.times_s, keys.root_pos_m, missed, missed, assist_bw,
+                          30.0, float(keys.skeleton.offsets_m[0, 2]))
+        assert [f.suggestion for f in out if f.suggestion] == []
+        assert not any(f.reached for f in out)

@@ -56,7 +56,7 @@ def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threa
     assert not np.array_equal(one.root_pos_m, other.root_pos_m)
 
 
-@pytest.mark.parametrize("config", [PlannerConfig(samples=30),
+@pytest.mark.parametrize("config", [PlannerConfig(samples=30, key_retries=0),
                                     PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0)])
 def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s, config):
     keys, reference = walk_2s
@@ -91,7 +91,7 @@ def test_replanning_missed_keys_brings_the_root_closer_to_them(walk_2s):
                            reference=reference).report.to_dict()
         return report["mean_key_root_error_m"], report["planner"]["key_retries"]
 
-    plain, none = key_root_m()
+    plain, none = key_root_m(key_retries=0)
     retried, count = key_root_m(key_retries=3, key_tolerance_m=0.02)
     assert none == 0 and count > 0
     assert retried < plain
@@ -149,3 +149,5 @@ def test_the_request_plans_by_default_on_the_learned_reference(walk_2s):
     assert report["reference"] == "kinematic"
     assert report["planner"]["samples_per_segment"] == 30
     assert report["planner"]["kept_states"] == 3
+    costs = report["planner"]["cost_per_key"]
+    assert len(costs) == len(report["keys"]) - 1 and all(0.0 <= c < 1e4 for c in costs)

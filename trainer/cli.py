@@ -20,7 +20,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m trainer", description="Train, export and "
                                 "evaluate Physics In-between policies (PPO with rsl_rl).",
                                 epilog="python -m trainer kinematic --help: the learned "
-                                "kinematic in-betweener (issue 7).")
+                                "kinematic in-betweener.")
     sub = p.add_subparsers(dest="command", required=True)
     pr = sub.add_parser("prepare", help="retarget a folder of BVH clips onto the default "
                         "humanoid once and cache them (.npz)")
@@ -352,7 +352,7 @@ COMMANDS = {"prepare": cmd_prepare, "bake": cmd_bake, "split": cmd_split, "train
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["kinematic"]:  # issue 7's learned kinematic in-betweener has its own CLI
+    if argv[:1] == ["kinematic"]:  # the learned kinematic in-betweener has its own CLI
         from .kinematic.cli import main as kinematic_main
 
         return kinematic_main(argv[1:], prog="python -m trainer kinematic")

@@ -1,4 +1,4 @@
-"""The shipped policy's quality gates (issue 5) checked against two ``trainer evaluate`` runs.
+"""The shipped policy's quality gates checked against two ``trainer evaluate`` runs.
 
 ``gate_rows(no_pushes, pushes)`` takes the two ``metrics.json`` dicts (keys every 1 s, clips
 of at least 3 s, one without and one with random pushes) and returns one row per gate: the

@@ -98,7 +98,8 @@ def reference_line(summary: dict) -> str:
 def planner_line(summary: dict) -> str:
     p = summary["planner"]
     return (f"planner: {p['samples_per_segment']} samples, {p['kept_states']} kept per 0.1 s; "
-            f"{p['backtracks']} backtracks; {p['physics_steps'] / 1e6:.2f} M physics steps")
+            f"{p['backtracks']} backtracks, {p.get('key_retries', 0)} keys replanned; "
+            f"{p['physics_steps'] / 1e6:.2f} M physics steps")
 
 
 def assist_line(summary: dict) -> str:

@@ -288,8 +288,16 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
                          "samples": st.samples, "segments": st.segments,
                          "backtracks": st.backtracks, "redone_segments": st.redone_segments,
                          "key_retries": st.key_retries,
+                         "cost_per_key": _cost_per_key(plan, key_steps, planner),
                          "physics_steps": st.physics_steps, "dead_ends_s": st.dead_ends_s}}
     return _Motion(plan.qpos, plan.qvel, falls, max_pen, np.zeros(steps), extra)
+
+
+def _cost_per_key(plan, key_steps: np.ndarray, planner) -> list[float]:
+    """The committed chain's cost of the segment ending each key (after the first)."""
+    seg = planner.config.segment_steps
+    return [round(float(plan.segment_cost[min(int(s) // seg, len(plan.segment_cost) - 1)]), 3)
+            for s in key_steps if 0 <= s]
 
 
 def _result(keys: Keyframes, run: _Run, motion: _Motion, name: str, seed: int, assist: float,

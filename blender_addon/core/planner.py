@@ -67,12 +67,15 @@ class PlannerConfig:
     max_backtracks: int = 20
     """Dead ends retried per clip before a fall is accepted (and reported). Clips without
     pushes rarely need more than 3; a pushed 5 s turn needed 10-16 to stay up."""
+    backtrack_deepen_after: int = 3
+    """Dead ends at the same time (within 0.5 s) after which a dead end goes back one more
+    ``backtrack_s``."""
     backtrack_growth: float = 2.0
     """Samples multiply by this on each retry of the same stretch (up to 8×)."""
     key_tolerance_m: float = 0.05
     """A key whose root the cheapest kept state misses by more than this (m) is replanned
     from the previous key, up to ``key_retries`` times; the best attempt is kept."""
-    key_retries: int = 0
+    key_retries: int = 2
     """Replans per key (0: none); each costs the key interval's planning again."""
     spike_factor: float = 4.0
     """A segment costing more than this × the median of the last 10 is redone with 2× samples."""
@@ -107,6 +110,7 @@ class PlanResult:
     qvel: np.ndarray  # [steps + 1, nv]
     ctrl: np.ndarray  # [steps * substeps, nu + xfrc]: the controls that reproduce it
     stats: PlanStats
+    segment_cost: np.ndarray  # [segments] the committed chain's cost of each segment
 
 
 @dataclass
@@ -210,10 +214,11 @@ class SamplingPlanner:
                                       int(self.config.samples * grow), rng, stats)
                 if np.all(beam.fallen.any(axis=1)) and stats.backtracks < \
                         self.config.max_backtracks:
-                    back = max(0, k - int(round(self.config.backtrack_s * 30 / seg)))
+                    t_dead = round(bounds[k + 1] / 30, 2)
+                    back = max(0, k - int(round(self._backtrack_s(stats, t_dead) * 30 / seg)))
                     retries[back] = retries.get(back, 0) + 1
                     stats.backtracks += 1
-                    stats.dead_ends_s.append(round(bounds[k + 1] / 30, 2))
+                    stats.dead_ends_s.append(t_dead)
                     del beams[back + 1:]
                     keys.forget_after(back)
                     k = back
@@ -225,6 +230,14 @@ class SamplingPlanner:
             runner.close()
         stats.segments = len(bounds) - 1
         yield _trace(beams, runner.ncontrol, stats)
+
+
+    def _backtrack_s(self, stats: PlanStats, t_dead_s: float) -> float:
+        """How far a dead end at ``t_dead_s`` goes back: ``backtrack_s``, one more of it for
+        every ``backtrack_deepen_after`` dead ends already met within 0.5 s of this one (a
+        state that every retry from 1 s back still falls from was doomed earlier)."""
+        near = sum(abs(t - t_dead_s) <= 0.5 for t in stats.dead_ends_s)
+        return self.config.backtrack_s * (1 + near // max(1, self.config.backtrack_deepen_after))
 
 
 class _Runner:
@@ -389,14 +402,15 @@ def _best_of(a: _Beam, b: _Beam, kept: int) -> _Beam:
 def _trace(beams: list[_Beam], ncontrol: int, stats: PlanStats) -> PlanResult:
     """Follow the parent links back from the cheapest final state."""
     i = int(np.argmin(beams[-1].cost))
-    qpos, qvel, ctrl = [], [], []
+    qpos, qvel, ctrl, cost = [], [], [], []
     for beam in reversed(beams[1:]):
         qpos.append(beam.qpos[i])
         qvel.append(beam.qvel[i])
         ctrl.append(beam.ctrl[i])
+        cost.append(float(beam.cost[i]))
         i = int(beam.parent[i])
     first = beams[0]
     return PlanResult(np.concatenate([first.qpos[0], *reversed(qpos)]),
                       np.concatenate([first.qvel[0], *reversed(qvel)]),
                       np.concatenate(list(reversed(ctrl))) if ctrl else np.zeros((0, ncontrol)),
-                      stats)
+                      stats, np.array(cost[::-1]))

@@ -48,7 +48,8 @@ class CostWeights:
     fall: float = 1000.0
     """Per control step spent fallen."""
     key_root: float = 300.0
-    """× |Δ root|² at a key's time: aim at the keys, not only the reference."""
+    """× |Δ root|² at a key's time: aim at the keys, not only the reference (3000 pulled the
+    kept states towards the key harder than they could stay balanced: falls)."""
     key_pose: float = 20.0
     """× Σ_j w_j θ_j² at a key's time."""
 

@@ -2,7 +2,7 @@
 
 The paper's baseline (a tracking policy) and the key tracker follow a dense reference; the
 keys-only policy does not need one. Two sources: the keys' slerp (root linear), as the paper's
-baseline is fed, or the learned kinematic in-betweener (issue 7), a natural motion through the
+baseline is fed, or the learned kinematic in-betweener, a natural motion through the
 same keys. No bpy or torch here.
 """
 

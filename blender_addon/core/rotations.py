@@ -59,7 +59,7 @@ def quat_rotate(q_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` over the last axis (length 3, broadcasting), without its axis juggling: on
-    the engine's small per-step arrays np.cross was 35 % of a policy bake's time."""
+    the engine's small per-step arrays np.cross takes a third of a policy bake's time."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]

@@ -41,7 +41,7 @@ def test_kinematic_bake_of_10_s_writes_a_new_action_and_keeps_the_original():
     assert rep["mode"] == "kinematic" and rep["controller"] == "kinematic model tiny_kinematic.onnx"
     assert (rep["first_frame"], rep["last_frame"]) == (1.0, 301.0)
     assert rep["key_frames"] == [1.0 + 30 * i for i in range(11)]
-    assert 0.0 < rep["model_time_s"] < 1.0  # issue 7 asks ≤ 0.2 s; a loaded CI box varies
+    assert 0.0 < rep["model_time_s"] < 1.0  # the preview aims at ≤ 0.2 s; a loaded CI box varies
     values = dense_values(obj)
     dense = {k: v for k, v in values.items() if len(v) == 301}
     assert len(dense) == 21 * 3 + 3  # every mapped Euler channel and the hips' location

@@ -1,4 +1,4 @@
-"""The style split (issue 13): whole styles and whole (content, style) groups held out, the CMU
+"""The style split: whole styles and whole (content, style) groups held out, the CMU
 clips a set of their own, and every user of a split leaving all held-out clips out of training."""
 
 from __future__ import annotations

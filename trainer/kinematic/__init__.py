@@ -1,4 +1,4 @@
-"""Learned kinematic in-betweener (issue 7): keys around a gap -> dense canonical poses.
+"""Learned kinematic in-betweener: keys around a gap -> dense canonical poses.
 
 A small MLP predicts a residual over the keys' slerp, trained supervised on mocap; exported to
 ONNX with a ``KinematicSpec`` and run by ``blender_addon.core.kinematic_model`` (no torch there).

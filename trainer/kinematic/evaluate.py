@@ -164,7 +164,7 @@ def run_evaluate(model_path, train_clips, val_clips, skeleton, interval_s: float
                  train_log: str | Path | None = None, log=print, set_name: str = "validation",
                  more_sets: dict | None = None) -> dict:
     """Everything ``metrics.json`` holds under "kinematic": the evaluation, the runner's speed on
-    the longest validation clip (its first 10 s), the acceptance checks of issue 7, the L2P
+    the longest validation clip (its first 10 s), its acceptance checks, the L2P
     normalisation and, given its log, the training figures. ``val_clips`` is the set named
     ``set_name``; ``more_sets`` ({name: clips}, e.g. the held-out styles and CMU) are evaluated
     the same way (L2P normalised over the same training clips) and, with the first, reported

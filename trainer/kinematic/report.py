@@ -74,7 +74,7 @@ def markdown(metrics: dict, plot_name: str | None = None) -> str:
                                                                         "truth")]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     acc = metrics["acceptance"]
-    lines += ["", "Acceptance (issue 7): " + "; ".join(
+    lines += ["", "Acceptance: " + "; ".join(
         f"{k.replace('_', ' ')}: {'yes' if v else 'NO'}" for k, v in acc.items()) + ".", ""]
     if tr:
         first_last = tr.get("val_pos_l1_m_first_last")
