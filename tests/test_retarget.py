@@ -120,3 +120,38 @@ def test_cmu_clip_retargets_onto_the_default_humanoid_with_feet_on_the_floor(def
             low = min(low, world[:, 2].min())
         lowest.append(low)
     assert abs(min(lowest)) < 0.03
+
+
+def test_auto_mapper_maps_a_rig_no_preset_names():
+    """Unreal Engine 5 mannequin names (no preset has them): five spine bones, two neck bones,
+    twist bones beside the limbs, toes named ball_l."""
+    names, parents = [], []
+
+    def add(name, parent):
+        names.append(name)
+        parents.append(names.index(parent) if parent else -1)
+
+    add("root", None)
+    add("pelvis", "root")
+    for n, p in (("spine_01", "pelvis"), ("spine_02", "spine_01"), ("spine_03", "spine_02"),
+                 ("spine_04", "spine_03"), ("spine_05", "spine_04"), ("neck_01", "spine_05"),
+                 ("neck_02", "neck_01"), ("head", "neck_02")):
+        add(n, p)
+    for s in ("l", "r"):
+        for n, p in (("clavicle", "spine_05"), ("upperarm", "clavicle"),
+                     ("upperarm_twist_01", "upperarm"), ("lowerarm", "upperarm"),
+                     ("lowerarm_twist_01", "lowerarm"), ("hand", "lowerarm"),
+                     ("index_01", "hand"), ("thigh", "pelvis"), ("thigh_twist_01", "thigh"),
+                     ("calf", "thigh"), ("calf_twist_01", "calf"), ("foot", "calf"),
+                     ("ball", "foot")):
+            add(f"{n}_{s}", f"{p}_{s}" if p not in ("spine_05", "pelvis") else p)
+    assert PRESETS.keys().isdisjoint({"ue5", "unreal"})
+    mapping = auto_map(names, parents)
+    assert set(mapping) == set(JOINT_NAMES)
+    assert (mapping["Hips"], mapping["Spine"], mapping["Chest"]) == ("pelvis", "spine_01",
+                                                                     "spine_05")
+    assert (mapping["Neck"], mapping["Head"]) == ("neck_01", "head")
+    assert [mapping[f"{j}_R"] for j in ("Shoulder", "UpperArm", "LowerArm", "Hand")] == [
+        "clavicle_r", "upperarm_r", "lowerarm_r", "hand_r"]
+    assert [mapping[f"{j}_L"] for j in ("UpperLeg", "LowerLeg", "Foot", "Toes")] == [
+        "thigh_l", "calf_l", "foot_l", "ball_l"]

@@ -228,18 +228,11 @@ class PIB_OT_check_policy(_ArmatureOperator):
 
 def _controller_for_check(kind: str, policy: str, budget: int):
     """(controller, PolicySpec or None) the bake would use, loaded and checked."""
-    from ..core.controllers import KeyTracker
-    from ..core.defaults import default_humanoid
-    from ..core.request import load_policy
+    from ..core.request import load_controller
 
-    if kind == "tracker":
-        return KeyTracker(), None
-    if kind == "planner":
-        from ..core.planner import PlannerConfig, SamplingPlanner
-
-        return SamplingPlanner(default_humanoid(), PlannerConfig(samples=budget)), None
-    loaded = load_policy(None if policy == "auto" else policy)
-    return loaded, loaded.spec
+    controller, _, spec = load_controller(kind, None if policy == "auto" else policy,
+                                          budget if kind == "planner" else None)
+    return controller, spec
 
 
 CLASSES = (PIB_OT_detect_mapping, PIB_OT_clear_mapping, PIB_OT_save_mapping,

@@ -109,21 +109,22 @@ class Plan:
     policy_summary: str = ""
 
 
-def load_controller(request: InbetweenRequest):
-    """(controller, humanoid, PolicySpec or None) for the request (raises PolicyError)."""
+def load_controller(controller: str, policy_file: str | None = None,
+                    budget: int | None = None):
+    """(controller, humanoid, PolicySpec or None) for one of ``CONTROLLERS`` (raises
+    PolicyError); the panel's policy check calls it too, so it checks what a bake would run."""
     from .controllers import KeyTracker
     from .defaults import default_humanoid
 
     humanoid = default_humanoid()
-    if request.controller == "tracker":
+    if controller == "tracker":
         return KeyTracker(), humanoid, None
-    if request.controller == "planner":
+    if controller == "planner":
         from .planner import PlannerConfig, SamplingPlanner
 
-        config = PlannerConfig() if request.budget is None else PlannerConfig(
-            samples=int(request.budget))
+        config = PlannerConfig() if budget is None else PlannerConfig(samples=int(budget))
         return SamplingPlanner(humanoid, config), humanoid, None
-    policy = load_policy(request.policy_file, humanoid)
+    policy = load_policy(policy_file, humanoid)
     return policy, humanoid, policy.spec
 
 
@@ -173,7 +174,8 @@ def prepare(request: InbetweenRequest) -> Plan:
     from . import reference as ref
 
     request.check()
-    controller, humanoid, spec = load_controller(request)
+    controller, humanoid, spec = load_controller(request.controller, request.policy_file,
+                                                 request.budget)
     kind = request.reference or ref.preferred_reference(controller)
     warnings: list[str] = []
     reference = None
