@@ -12,8 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli_args import (PUSH_HELP, add_controller_options, controller_choice, parse_push,
-                       refuse_physics_options)
+from .cli_args import (
+    PUSH_HELP,
+    add_controller_options,
+    controller_choice,
+    parse_push,
+    refuse_physics_options,
+)
 from .core.errors import UserError
 
 
@@ -53,6 +58,8 @@ def _parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="print speed figures of the core")
     bench.add_argument("--json", action="store_true", help="print JSON")
     bench.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    bench.add_argument("--planner-seconds", type=float, default=10.0,
+                       help="seconds of the demo clip the planner bakes (10)")
     return p
 
 
@@ -179,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "bench":
             from .core.bench import run_bench
 
-            figures = run_bench(seconds=args.seconds)
+            figures = run_bench(seconds=args.seconds, planner_s=args.planner_seconds)
             print(json.dumps(figures, indent=1) if args.json else
                   "\n".join(f"{k}: {v}" for k, v in figures.items()))
             return 0

@@ -13,7 +13,7 @@ from pathlib import Path
 GATES = (  # (summary key, label, gate, format)
     ("key_mpjpe_cm", "key-hit MPJPE", 8.0, "{:.1f} cm"),
     ("key_root_error_cm", "key root position error", 8.0, "{:.1f} cm"),
-    ("inbetween_over_slerp", "in-between MPJPE / slerp's", 1.3, "{:.2f}"),
+    ("inbetween_over_slerp", "in-between MPJPE / slerp's", 1.3, "{:.3f}"),
     ("skate_over_mocap", "foot skate / mocap's", 1.5, "{:.2f}"),
     ("jerk_over_mocap", "jerk / mocap's", 1.5, "{:.2f}"),
     ("mean_penetration_mm", "penetration (mean per frame, soles below the floor)", 5.0,
@@ -52,7 +52,7 @@ def gates(sets: dict[str, dict], pushed: dict[str, dict]) -> str:
 def per_clip(data: dict) -> str:
     out = ["| clip | s | falls at | key MPJPE cm | key root cm | in-between cm (slerp) | "
            "skate mm/frame (mocap) | jerk m/s³ (mocap) | penetration mean / deepest mm | "
-           "backtracks | key replans | wall s |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "backtracks | key replans | wall s |", "|---" * 12 + "|"]
     for r in data["rows"]:
         falls = ", ".join(f"{t:.1f}" for t in r["fall_times_s"]) or "—"
         out.append(

@@ -100,9 +100,10 @@ def test_mujoco_leaves_no_log_in_the_working_folder(clip_2s, tmp_path):
 
 
 def test_bench_reports_the_planner_beside_the_raw_rollout_rate(capsys):
-    assert main(["bench", "--json", "--seconds", "0.3"]) == 0
+    assert main(["bench", "--json", "--seconds", "0.3", "--planner-seconds", "2"]) == 0
     figures = json.loads(capsys.readouterr().out)
     samples = figures["planner_samples_per_segment"]
     assert figures["planner_physics_steps_per_motion_s"] >= samples * 240
     assert 0.05 < figures["planner_share_of_rollout_rate"] < 1.5
     assert figures["rollout_us_per_physics_step_2threads"] > 0
+    assert figures["planner_motion_s"] == 2.0

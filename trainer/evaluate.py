@@ -77,7 +77,8 @@ def run_clip(name, root, rot, fields, interval_s, pushes, push_seed, seed, model
                                    sim.root_pos_m, sim.local_quat_wxyz, root[:n], rot[:n],
                                    slerp_root, slerp_rot)
     rep = res.report
-    figures.update(clip=name, controller=rep.controller, fell=rep.fell, fall_time_s=rep.fall_times_s[0] if rep.fell else None,
+    figures.update(clip=name, controller=rep.controller, fell=rep.fell,
+                   fall_time_s=rep.fall_times_s[0] if rep.fell else None,
                    wall_time_s=wall, realtime_factor=(n - 1) / 30.0 / max(wall, 1e-9))
     return figures, reward, phase_of_frames(key_frames, n)
 

@@ -107,7 +107,7 @@ def rollout_us_per_step(samples: int, threads: int, trials: int = 3) -> float:
     return best / (samples * nstep) * 1e6
 
 
-def planner_figures(motion_s: float = 3.0) -> dict:
+def planner_figures(motion_s: float = 10.0) -> dict:
     """The planner at its default budget on the first ``motion_s`` of the demo clip (keys every
     1 s, the learned reference): physics steps and wall seconds per second of motion, and its
     rate as a share of the raw rollout rate of the same shape."""
@@ -135,10 +135,11 @@ def planner_figures(motion_s: float = 3.0) -> dict:
             "rollout_us_per_physics_step_1thread": round(
                 rollout_us_per_step(stats["samples_per_segment"], 1), 2),
             "planner_share_of_rollout_rate": round(raw / us, 3),
-            "planner_backtracks": stats["backtracks"]}
+            "planner_backtracks": stats["backtracks"],
+            "planner_key_retries": stats["key_retries"], "planner_motion_s": keys.duration_s}
 
 
-def run_bench(seconds: float = 2.0) -> dict:
+def run_bench(seconds: float = 2.0, planner_s: float = 10.0) -> dict:
     out: dict = {"physics_hz": default_humanoid().config.physics_hz, "control_hz": 30,
                  "us_per_physics_step": round(physics_step_us(seconds), 2)}
     for n in (1, 64):
@@ -148,5 +149,5 @@ def run_bench(seconds: float = 2.0) -> dict:
     one, two = (out[f"control_steps_per_s_64chars_{t}threads"] for t in (1, 2))
     out["speedup_64chars_2_vs_1_threads"] = round(two / one, 3)
     out["seconds_to_inbetween_10s_clip_key_tracker"] = round(inbetween_10s_seconds(), 3)
-    out.update(planner_figures())
+    out.update(planner_figures(planner_s))
     return out

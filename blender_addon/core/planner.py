@@ -3,14 +3,16 @@
 The motion is planned in segments of ``segment_steps`` control steps (0.1 s). Each segment
 starts from every kept simulator state; from each, candidates run with PD targets = the
 reference's (``base_ctrl``, the same targets the key tracker uses) + a Gaussian offset on the
-legs and trunk, blended linearly from the parent's offset so targets never jump; the first
-candidate per state keeps its parent's offset. All candidates of a segment are one
+legs and trunk held over the segment (drawn fresh each segment, as SAMCON's); the first
+candidate per state runs with no offset. All candidates of a segment are one
 ``mujoco.rollout`` call on the thread pool. The ``kept`` cheapest end states go on
 (``planner_cost.StepCost``: reference tracking, balance, key hits, falls). When every candidate
-fell (a dead end) the search goes back ``backtrack_s`` and retries with more samples; a segment
-whose cost spikes above its recent history is redone with twice the samples. At the end the
-parent links are followed back from the cheapest state: the committed motion is the simulated
-states of one candidate chain, exactly what MuJoCo computed from the chosen controls
+fell (a dead end) the search goes back ``backtrack_s`` (further when dead ends recur at one
+time) and retries with more samples; a segment whose cost spikes above its recent history is
+redone with twice the samples; a key whose root the plan misses by more than
+``key_tolerance_m`` is planned again from the previous key, the closest attempt kept. At the
+end the parent links are followed back from the cheapest state: the committed motion is the
+simulated states of one candidate chain, exactly what MuJoCo computed from the chosen controls
 (``PlanResult.ctrl`` replays it). Deterministic for a seed, and independent of the thread
 count (each rollout is its own simulation; only the noise is random, drawn here).
 No bpy or torch here.
@@ -37,14 +39,19 @@ NOISE_RAD: dict[str, tuple[float, float, float]] = {
 }  # fmt: skip
 DEFAULT_SAMPLES = 400
 # Wall time per physics step of a planner bake on 2 cores, rollouts and cost together
-# (``python -m blender_addon bench``: 22-38 µs here): for the panel's estimate only.
-SECONDS_PER_STEP_2_CORES = 30e-6
+# (``python -m blender_addon bench``: 23 µs here idle, more when shared): the panel's estimate.
+SECONDS_PER_STEP_2_CORES = 25e-6
+
+
+# Physics steps spent per step of a plan without retries, replanned keys included: 2.0 on the
+# bundled 10 s walk, 2.6 over the 16 held-out-style clips of the results page.
+REPLAN_FACTOR = 2.0
 
 
 def estimated_seconds(samples: int, motion_s: float, physics_hz: int = 240) -> float:
-    """A planner bake's expected wall time on 2 cores without dead ends (each adds ~1 s of
-    motion at 2-8× the samples)."""
-    return samples * physics_hz * motion_s * SECONDS_PER_STEP_2_CORES
+    """A planner bake's expected wall time on 2 cores with typical key replanning and no dead
+    ends (each adds ~1 s of motion at 2-8× the samples)."""
+    return samples * physics_hz * motion_s * SECONDS_PER_STEP_2_CORES * REPLAN_FACTOR
 
 
 @dataclass(frozen=True)

@@ -173,7 +173,7 @@ class StepCost:
     def __call__(self, sim: Readings, ref: Readings, at_key: np.ndarray) -> np.ndarray:
         """Cost [...] of ``sim`` against ``ref`` (broadcast over leading axes); ``at_key`` bool,
         broadcastable: which control steps fall on a key."""
-        r = self.root_adr
+        r, w = self.root_adr, self.w
         cost = sum(self.terms(sim, ref).values())
         key_root = np.sum((sim.qpos[..., r:r + 3] - ref.qpos[..., r:r + 3]) ** 2, axis=-1)
-        return cost + at_key * (self.w.key_root * key_root + self.w.key_pose * self.pose_error(sim, ref))
+        return cost + at_key * (w.key_root * key_root + w.key_pose * self.pose_error(sim, ref))
