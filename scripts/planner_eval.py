@@ -6,7 +6,8 @@
 Per clip: falls, key MPJPE and key root error, in-between MPJPE against the mocap and the keys'
 slerp's, foot skate and jerk against the mocap's, penetration, wall time and physics steps;
 then the means. The reference is the learned kinematic motion through the keys (the planner's
-default), with its slerp fallback. Figures are the ones the gates of the planner issue name.
+default), with its slerp fallback; each clip is one ``core.request`` run, as the add-on makes
+it. Figures are the ones the gates of the planner issue name.
 """
 
 from __future__ import annotations
@@ -24,16 +25,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from blender_addon.core.clip import CanonicalClip, load_bvh_clip  # noqa: E402
 from blender_addon.core.defaults import default_humanoid  # noqa: E402
-from blender_addon.core.engine import inbetween  # noqa: E402
+from blender_addon.core.engine import inbetween_result  # noqa: E402
 from blender_addon.core.keyframes import keys_every  # noqa: E402
-from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel  # noqa: E402
+from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE  # noqa: E402
 from blender_addon.core.metrics import motion_metrics  # noqa: E402
-from blender_addon.core.planner import PlannerConfig, SamplingPlanner  # noqa: E402
-from blender_addon.core.reference import engine_reference, slerp_reference  # noqa: E402
+from blender_addon.core.planner import PlannerConfig  # noqa: E402
+from blender_addon.core.reference import slerp_reference  # noqa: E402
+from blender_addon.core.request import InbetweenRequest, RandomPushes, run  # noqa: E402
 
 
 def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
-                  push_seed: int | None, model: KinematicModel, seed: int = 0) -> dict:
+                  push_seed: int | None, model_file: Path, seed: int = 0) -> dict:
     clip = load_bvh_clip(path).clip
     if seconds is not None:
         n = min(clip.num_frames, int(round(seconds * clip.fps)) + 1)
@@ -41,11 +43,13 @@ def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
                        local_quat_wxyz=clip.local_quat_wxyz[:n])
     keys = keys_every(clip, 1.0)
     humanoid = default_humanoid()
-    reference, kind, _ = engine_reference(keys, "kinematic", model)
+    request = InbetweenRequest(
+        keys, planner_config=config, kinematic_model_file=str(model_file), seed=seed,
+        random_pushes=RandomPushes(push_seed) if push_seed is not None else None)
     t0 = time.perf_counter()
-    res = inbetween(keys, controller=SamplingPlanner(humanoid, config), humanoid=humanoid,
-                    reference=reference, random_push_seed=push_seed, seed=seed)
+    res = inbetween_result(run(request))
     wall = time.perf_counter() - t0
+    kind = res.report.extra["reference"]
     rep = res.report.to_dict()
     truth = clip.resampled(30.0)  # every figure at 30 fps, whatever the file's rate
     got = motion_metrics(res.clip.resampled(30.0), humanoid, keys, truth)
@@ -98,10 +102,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     config = PlannerConfig(samples=args.samples, noise_scale=args.noise,
                            key_retries=args.key_retries)
-    model = KinematicModel(args.kinematic_model)
     rows = []
     for path in args.clips:
-        row = evaluate_clip(path, config, args.seconds, args.random_pushes, model, args.seed)
+        row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,
+                            args.seed)
         rows.append(row)
         print(f"{row['clip']}: {row['duration_s']:.1f} s, falls {row['fall_times_s'] or 'none'}, "
               f"key {100 * row['key_mpjpe_m']:.1f} cm (root {100 * row['key_root_error_m']:.1f}), "

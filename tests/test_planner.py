@@ -134,6 +134,8 @@ def test_every_candidate_blowing_up_is_a_simulation_blow_up(walk_2s):
     (dict(budget=5), "at least 20"),
     (dict(controller="tracker", budget=100), "applies to the planner only"),
     (dict(policy_file="x.onnx"), "policy controller only"),
+    (dict(controller="tracker", planner_config=PlannerConfig()),
+     "configuration applies to the planner only"),
     (dict(controller="teleport"), "not one of planner, policy, tracker"),
 ])
 def test_a_request_the_planner_cannot_take_is_refused_before_anything_runs(walk_2s, kwargs,
@@ -149,6 +151,10 @@ def test_the_request_plans_by_default_on_the_learned_reference(walk_2s):
     assert report["reference"] == "kinematic"
     assert report["planner"]["samples_per_segment"] == 30
     assert report["planner"]["kept_states"] == 3
+    *_, tuned = run(InbetweenRequest(walk_2s[0], budget=30,
+                                     planner_config=PlannerConfig(samples=99, key_retries=0)))
+    assert tuned.report.to_dict()["planner"]["samples_per_segment"] == 30  # the budget wins
+    assert tuned.report.to_dict()["planner"]["key_retries"] == 0
     costs = report["planner"]["cost_per_key"]
     assert len(costs) == len(report["keys"]) - 1 and all(0.0 <= c < 1e4 for c in costs)
 

@@ -67,6 +67,9 @@ class InbetweenRequest:
     """Draws the planner's samples; combined with the random pushes' seed."""
     budget: int | None = None
     """The planner's samples per 0.1 s segment; None: ``planner.DEFAULT_SAMPLES``."""
+    planner_config: object | None = None
+    """A whole ``planner.PlannerConfig`` (measurement scripts, the trainer's bake); None: the
+    defaults. ``budget``, when given, sets its samples."""
     out_fps: float = 30.0
     key_frames: tuple[float, ...] | None = None
     """The user's frame number of each key (for messages); None: times × ``out_fps``."""
@@ -84,6 +87,9 @@ class InbetweenRequest:
                              f"the planner only, got {self.budget} for the {self.controller}")
         if self.reference not in (None, "slerp", "kinematic"):
             raise UserError(f"reference {self.reference!r} is not one of slerp, kinematic")
+        if self.planner_config is not None and self.controller != "planner":
+            raise UserError(f"a planner configuration applies to the planner only, not the "
+                            f"{self.controller}")
         if self.policy_file is not None and self.controller != "policy":
             raise UserError("a policy file applies to the policy controller only")
 
@@ -110,7 +116,7 @@ class Plan:
 
 
 def load_controller(controller: str, policy_file: str | None = None,
-                    budget: int | None = None):
+                    budget: int | None = None, planner_config=None):
     """(controller, humanoid, PolicySpec or None) for one of ``CONTROLLERS`` (raises
     PolicyError); the panel's policy check calls it too, so it checks what a bake would run."""
     from .controllers import KeyTracker
@@ -120,9 +126,12 @@ def load_controller(controller: str, policy_file: str | None = None,
     if controller == "tracker":
         return KeyTracker(), humanoid, None
     if controller == "planner":
+        from dataclasses import replace
+
         from .planner import PlannerConfig, SamplingPlanner
 
-        config = PlannerConfig() if budget is None else PlannerConfig(samples=int(budget))
+        config = planner_config or PlannerConfig()
+        config = config if budget is None else replace(config, samples=int(budget))
         return SamplingPlanner(humanoid, config), humanoid, None
     policy = load_policy(policy_file, humanoid)
     return policy, humanoid, policy.spec
@@ -175,7 +184,7 @@ def prepare(request: InbetweenRequest) -> Plan:
 
     request.check()
     controller, humanoid, spec = load_controller(request.controller, request.policy_file,
-                                                 request.budget)
+                                                 request.budget, request.planner_config)
     kind = request.reference or ref.preferred_reference(controller)
     warnings: list[str] = []
     reference = None
