@@ -78,8 +78,10 @@ def parser(scene_open: bool) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--in-place", action="store_true", help="overwrite the assigned action "
                    "(a copy <action>_keys keeps the keys) instead of writing <action>_physics")
+    from .core.rig_names import PRESETS
+
     p.add_argument("--rig", default="auto", help="mapping preset when the armature has no "
-                   "mapping table: auto, bandai, lafan1, cmu_cgspeed, cmu_fbx, mixamo")
+                   "mapping table: auto, " + ", ".join(PRESETS))
     p.add_argument("--mapping", type=Path, default=None, help="a mapping preset file (JSON)")
     p.add_argument("--report", type=Path, default=None, help="write the bake report here")
     return p

@@ -20,6 +20,7 @@ from .cli_args import (
     refuse_physics_options,
 )
 from .core.errors import UserError
+from .core.rig_names import PRESETS
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -48,8 +49,7 @@ def _parser() -> argparse.ArgumentParser:
     ib.add_argument("--random-pushes", type=int, default=None, metavar="SEED",
                     help="add random pushes (150–300 N on the chest for 0.2 s every 2–4 s)")
     ib.add_argument("--seed", type=int, default=0)
-    ib.add_argument("--rig", default="auto", help="auto or a preset: bandai, lafan1, "
-                    "cmu_cgspeed, cmu_fbx, mixamo")
+    ib.add_argument("--rig", default="auto", help="auto or a preset: " + ", ".join(PRESETS))
     ib.add_argument("--assist", type=float, default=0.0, metavar="A",
                     help="pelvis assist from 0 (fully physical, the default) to 1: pulls the "
                          "root towards the keys; its cost is in the report")

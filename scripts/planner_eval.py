@@ -1,7 +1,8 @@
 """Measure the sampling planner on whole BVH clips, keys every 1 s, fully physical.
 
     python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
-        [--key-retries N] [--seed N] [--random-pushes SEED] [--out results.json]
+        [--key-retries N] [--offset-memory RHO] [--seed N] [--random-pushes SEED]
+        [--out results.json]
 
 Per clip: falls, key MPJPE and key root error, in-between MPJPE against the mocap and the keys'
 slerp's, foot skate and jerk against the mocap's, penetration, wall time and physics steps;
@@ -93,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--samples", type=int, default=PlannerConfig().samples)
     p.add_argument("--noise", type=float, default=PlannerConfig().noise_scale)
     p.add_argument("--key-retries", type=int, default=PlannerConfig().key_retries)
+    p.add_argument("--offset-memory", type=float, default=PlannerConfig().offset_memory)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
     p.add_argument("--random-pushes", type=int, default=None, metavar="SEED")
@@ -101,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     config = PlannerConfig(samples=args.samples, noise_scale=args.noise,
-                           key_retries=args.key_retries)
+                           key_retries=args.key_retries, offset_memory=args.offset_memory)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

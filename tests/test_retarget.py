@@ -155,3 +155,62 @@ def test_auto_mapper_maps_a_rig_no_preset_names():
         "clavicle_r", "upperarm_r", "lowerarm_r", "hand_r"]
     assert [mapping[f"{j}_L"] for j in ("UpperLeg", "LowerLeg", "Foot", "Toes")] == [
         "thigh_l", "calf_l", "foot_l", "ball_l"]
+
+
+def test_rigify_deform_names_are_detected_and_give_the_same_motion(tmp_path):
+    """A CMU clip with its bones renamed to Rigify's deform names (DEF-spine ... DEF-spine.006
+    carry no 'head' word): detected as the Rigify preset, the same canonical motion as the
+    original names give, and mapped back exactly."""
+    import re
+
+    from blender_addon.core.bvh import read_bvh, write_bvh
+
+    rename = {PRESETS["cmu_cgspeed"][j]: PRESETS["rigify"][j] for j in JOINT_NAMES}
+    text = re.sub(r"(JOINT\s+)(\S+)", lambda m: m.group(1) + rename.get(m.group(2), m.group(2)),
+                  CMU_CGSPEED.read_text())
+    text = re.sub(r"(ROOT\s+)(\S+)", lambda m: m.group(1) + rename.get(m.group(2), m.group(2)),
+                  text)
+    src = tmp_path / "rigify.bvh"
+    src.write_text(text)
+    loaded, original = load_bvh_clip(src), load_bvh_clip(CMU_CGSPEED)
+    assert loaded.rig_map.preset == "rigify"
+    np.testing.assert_allclose(loaded.clip.local_quat_wxyz, original.clip.local_quat_wxyz,
+                               atol=1e-9)
+    np.testing.assert_allclose(loaded.clip.root_pos_m, original.clip.root_pos_m, atol=1e-9)
+    out = tmp_path / "back.bvh"
+    write_bvh(bvh_from_canonical(loaded, loaded.clip), out)
+    rot_a, _ = loaded.motion.global_transforms()
+    rot_b, _ = read_bvh(out).global_transforms()
+    sel = list(loaded.rig_map.bone_index)
+    assert rotation_error_deg(rot_a[:, sel], rot_b[:, sel]).max() < 1e-3
+
+
+def test_auto_mapper_finds_the_root_where_the_spine_branches_off_above_the_pelvis():
+    """Character Creator / iClone (CC_Base_*): the spine (Waist) and the legs' Pelvis are
+    siblings under CC_Base_Hip; twist and share bones beside the limbs."""
+    names, parents = [], []
+
+    def add(name, parent):
+        names.append("CC_Base_" + name)
+        parents.append(names.index("CC_Base_" + parent) if parent else -1)
+
+    add("BoneRoot", None)
+    add("Hip", "BoneRoot")
+    for n, p in (("Pelvis", "Hip"), ("Waist", "Hip"), ("Spine01", "Waist"),
+                 ("Spine02", "Spine01"), ("NeckTwist01", "Spine02"),
+                 ("NeckTwist02", "NeckTwist01"), ("Head", "NeckTwist02"), ("JawRoot", "Head")):
+        add(n, p)
+    for s in ("L", "R"):
+        for n, p in (("Clavicle", "Spine02"), ("Upperarm", "Clavicle"),
+                     ("UpperarmTwist01", "Upperarm"), ("Forearm", "Upperarm"),
+                     ("ForearmTwist01", "Forearm"), ("Hand", "Forearm"), ("Thigh", "Pelvis"),
+                     ("ThighTwist01", "Thigh"), ("Calf", "Thigh"), ("KneeShareBone", "Calf"),
+                     ("Foot", "Calf"), ("ToeBase", "Foot")):
+            add(f"{s}_{n}", f"{s}_{p}" if p not in ("Spine02", "Pelvis") else p)
+    mapping = auto_map(names, parents)
+    assert set(mapping) == set(JOINT_NAMES)
+    assert [mapping[j] for j in ("Hips", "Spine", "Chest", "Neck", "Head")] == [
+        "CC_Base_Hip", "CC_Base_Waist", "CC_Base_Spine02", "CC_Base_NeckTwist01", "CC_Base_Head"]
+    assert [mapping[f"{j}_L"] for j in ("UpperLeg", "LowerLeg", "Foot", "Toes", "LowerArm")] == [
+        "CC_Base_L_Thigh", "CC_Base_L_Calf", "CC_Base_L_Foot", "CC_Base_L_ToeBase",
+        "CC_Base_L_Forearm"]

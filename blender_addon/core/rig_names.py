@@ -47,6 +47,16 @@ PRESETS: dict[str, dict[str, str]] = {
         "Hand_L": "LeftHand", "UpperLeg_L": "LeftUpLeg", "LowerLeg_L": "LeftLeg",
         "Foot_L": "LeftFoot", "Toes_L": "LeftToeBase",
     }),
+    "rigify": {  # Rigify's deform bones (DEF-): a generated human rig, or a clip exported from it
+        **{side_joint: f"DEF-{bone}.{side}" for side in ("L", "R") for side_joint, bone in (
+            (f"Shoulder_{side}", "shoulder"), (f"UpperArm_{side}", "upper_arm"),
+            (f"LowerArm_{side}", "forearm"), (f"Hand_{side}", "hand"),
+            (f"UpperLeg_{side}", "thigh"), (f"LowerLeg_{side}", "shin"),
+            (f"Foot_{side}", "foot"), (f"Toes_{side}", "toe"))},
+        # its spine chain is numbered, hips first; .002 merges into the spine, .005 into the neck
+        "Hips": "DEF-spine", "Spine": "DEF-spine.001", "Chest": "DEF-spine.003",
+        "Neck": "DEF-spine.004", "Head": "DEF-spine.006",
+    },
     "mixamo": {
         k: "mixamorig:" + v
         for k, v in _sided({
@@ -109,6 +119,29 @@ def _topmost(cands: list[int], parents: Sequence[int]) -> int | None:
     return min(cands, key=lambda i: len(_ancestors(i, parents)))
 
 
+def _map_trunk(found: dict[str, int], parents: Sequence[int]) -> None:
+    """Hips, Chest, Spine and Neck from the limbs and head already in ``found``."""
+    if "UpperLeg_L" in found and "UpperLeg_R" in found:
+        found["Hips"] = _lca(found["UpperLeg_L"], found["UpperLeg_R"], parents)
+    if "Shoulder_L" in found and "Shoulder_R" in found:
+        chest = _lca(found["Shoulder_L"], found["Shoulder_R"], parents)
+        if chest >= 0:
+            found["Chest"] = chest
+    if "Hips" in found and "Chest" in found and found["Hips"] not in _ancestors(found["Chest"],
+                                                                               parents):
+        # the spine branches off above the bone that carries the legs (Character Creator's
+        # CC_Base_Hip -> Pelvis and Waist): the body's root is where the two branches meet
+        found["Hips"] = _lca(found["Hips"], found["Chest"], parents)
+    if "Hips" in found and "Chest" in found:
+        path = _ancestors(found["Chest"], parents)
+        if found["Hips"] in path and path.index(found["Hips"]) >= 2:
+            found["Spine"] = path[path.index(found["Hips"]) - 1]
+    if "Chest" in found and "Head" in found:
+        path = _ancestors(found["Head"], parents)
+        if found["Chest"] in path and path.index(found["Chest"]) >= 2:
+            found["Neck"] = path[path.index(found["Chest"]) - 1]
+
+
 def auto_map(names: Sequence[str], parents: Sequence[int], check: bool = True) -> dict[str, str]:
     """Map an unknown humanoid rig by names of its extremities and its hierarchy.
 
@@ -147,20 +180,7 @@ def auto_map(names: Sequence[str], parents: Sequence[int], check: bool = True) -
                 found[f"LowerLeg_{side}"] = lower
                 if up(lower) >= 0:
                     found[f"UpperLeg_{side}"] = up(lower)
-    if "UpperLeg_L" in found and "UpperLeg_R" in found:
-        found["Hips"] = _lca(found["UpperLeg_L"], found["UpperLeg_R"], parents)
-    if "Shoulder_L" in found and "Shoulder_R" in found:
-        chest = _lca(found["Shoulder_L"], found["Shoulder_R"], parents)
-        if chest >= 0:
-            found["Chest"] = chest
-    if "Hips" in found and "Chest" in found:
-        path = _ancestors(found["Chest"], parents)
-        if found["Hips"] in path and path.index(found["Hips"]) >= 2:
-            found["Spine"] = path[path.index(found["Hips"]) - 1]
-    if "Chest" in found and "Head" in found:
-        path = _ancestors(found["Head"], parents)
-        if found["Chest"] in path and path.index(found["Chest"]) >= 2:
-            found["Neck"] = path[path.index(found["Chest"]) - 1]
+    _map_trunk(found, parents)
     mapping = {k: names[v] for k, v in found.items() if v is not None and v >= 0}
     if check:
         check_mapping(mapping, names)
