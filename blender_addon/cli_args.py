@@ -36,7 +36,7 @@ def add_controller_options(p) -> None:
 
     p.add_argument("--controller", choices=CONTROLLERS, default=None,
                    help="physics mode: planner (the default: sampling-based, fully physical, "
-                        "~2-3 s per second of motion), policy (the ONNX policy: ~0.1 s per "
+                        "~4-5 s per second of motion), policy (the ONNX policy: ~0.1 s per "
                         "second, falls more often) or tracker (PD on the reference, a baseline)")
     p.add_argument("--policy", default=None, metavar="FILE",
                    help="the policy file for --controller policy (alone it implies it); "
