@@ -372,6 +372,7 @@ class _KeyRetries:
         self.best = {kk: v for kk, v in self.best.items() if self.start[kk] <= k}
 
     def miss_m(self, kk: int, beam: _Beam, seg_start: int) -> float:
+        """How far (m) the root of the beam's cheapest state is from key ``kk``'s."""
         i = int(np.argmin(beam.cost))
         step = self.key_steps[kk]
         r = self.root
