@@ -56,9 +56,13 @@ def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threa
     assert not np.array_equal(one.root_pos_m, other.root_pos_m)
 
 
-@pytest.mark.parametrize("config", [PlannerConfig(samples=30, key_retries=0),
-                                    PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0)])
-def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s, config):
+@pytest.mark.parametrize("config, push_n", [
+    (PlannerConfig(samples=30, key_retries=0), 0.0),
+    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0), 0.0),
+    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0), 900.0),  # and dead ends
+])
+def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s, config,
+                                                                               push_n):
     keys, reference = walk_2s
     humanoid = default_humanoid()
     planner = SamplingPlanner(humanoid, config)
@@ -71,14 +75,22 @@ def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls
     qpos, qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
     base = sim.actuators.ctrl_from_pose(rot[1:steps + 1])
     sim.close()
+    xfrc, spec = None, mujoco.mjtState.mjSTATE_CTRL
+    if push_n:
+        sub, chest = planner.substeps, planner.model.body("Chest").id
+        xfrc = np.zeros((steps * sub, planner.model.nbody, 6))
+        xfrc[12 * sub:18 * sub, chest, 0] = push_n  # 0.4-0.6 s, forwards
+        xfrc = xfrc.reshape(len(xfrc), -1)
+        spec |= mujoco.mjtState.mjSTATE_XFRC_APPLIED
     *_, plan = planner.plan(qpos[0], qvel[0], base, qpos[1:steps + 1], qvel[1:steps + 1],
-                            np.array([29, 59]))
+                            np.array([29, 59]), xfrc)
     start = planner.start_state(qpos[0], qvel[0])
     state, _ = mujoco.rollout.rollout(planner.model, mujoco.MjData(planner.model), start[None],
-                                      plan.ctrl[None])
+                                      plan.ctrl[None], control_spec=spec)
     replayed = state[0, planner.substeps - 1::planner.substeps, 1:1 + planner.model.nq]
     assert plan.ctrl.shape[0] == steps * planner.substeps
     assert plan.stats.key_retries == 2 * config.key_retries  # tolerance 0: both keys, each time
+    assert (plan.stats.backtracks > 0) == (push_n > 0)
     np.testing.assert_array_equal(replayed, plan.qpos[1:])
 
 
