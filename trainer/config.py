@@ -38,7 +38,12 @@ class EnvConfig:
     """What a policy observes and its PD base follows between keys: "mocap" (the keys, or the
     dense mocap for "tracking": the paper's baseline) or "kinematic" (the learned in-betweener's
     motion through keys every ``key_interval_s[0]`` from each clip's start, what the add-on feeds
-    a tracking policy). The reward always compares with the mocap."""
+    a tracking policy). The reward compares with the mocap, or with ``bake``'s states."""
+    bake: str = ""
+    """A planner bake folder (``python -m trainer bake``): the baked clips' simulated states,
+    motion this humanoid can make, replace the mocap as episode starts and as what the reward
+    compares with (up to a baked fall); the policy still observes the keys (and the learned
+    reference) of the mocap. Empty: the mocap."""
     kinematic_model: str = ""
     """ONNX kinematic in-betweener for ``reference = "kinematic"``; empty: the shipped one."""
     key_interval_s: tuple[float, float] = (1.0, 1.0)
@@ -172,7 +177,7 @@ class TrainConfig:
 
 
 SECTIONS = {"env": EnvConfig, "policy": PolicyConfig, "ppo": PpoConfig, "run": RunConfig}
-ENV_PATHS = ("data", "split", "kinematic_model")  # files named in [env]
+ENV_PATHS = ("data", "split", "kinematic_model", "bake")  # files named in [env]
 CHOICES = {("env", "observation"): ("keys", "tracking"),
            ("env", "action_mode"): ("residual", "absolute"),
            ("env", "reward"): ("product", "sum"),

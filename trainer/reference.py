@@ -9,6 +9,7 @@ No torch here.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -16,6 +17,7 @@ from blender_addon.core.features import Features, features_from_datas, reference
 from blender_addon.core.skeleton import JOINT_NAMES
 
 from .data import CONTROL_FPS, ClipSet
+from .errors import DataError
 
 CHUNK = 256
 
@@ -55,16 +57,22 @@ class ReferenceBank:
     features: Features  # [F]  the mocap's: the reward
 
     @staticmethod
-    def build(clips: ClipSet, model, layout, observed: ClipSet | None = None) -> ReferenceBank:
+    def build(clips: ClipSet, model, layout, observed: ClipSet | None = None,
+              states: tuple[list, list] | None = None) -> ReferenceBank:
         """``observed``: another motion of the same clips (frame for frame) for the policy to
-        observe and the PD base to follow, e.g. ``kinematic_motion``; the mocap stays what
-        episodes start from and the reward compares with."""
-        qpos, qvel = [], []
-        for root, rot in zip(clips.root_pos_m, clips.local_quat_wxyz):
-            q, v = reference_qpos_qvel(model, layout, root, rot, CONTROL_FPS)
-            qpos.append(q)
-            qvel.append(v)
+        observe and the PD base to follow, e.g. ``kinematic_motion``. ``states``: (qpos, qvel)
+        lists, frame for frame, of what episodes start from and the reward compares with
+        (``baked_states``); None: the mocap's."""
+        if states is None:
+            states = ([], [])
+            for root, rot in zip(clips.root_pos_m, clips.local_quat_wxyz):
+                q, v = reference_qpos_qvel(model, layout, root, rot, CONTROL_FPS)
+                states[0].append(q)
+                states[1].append(v)
+        qpos, qvel = states
         length = np.array([len(r) for r in clips.root_pos_m])
+        if [len(q) for q in qpos] != length.tolist():
+            raise ValueError("the states must cover the same clips, frame for frame")
         start = np.concatenate([[0], np.cumsum(length)[:-1]])
         qpos_all, qvel_all = np.concatenate(qpos), np.concatenate(qvel)
         seen = clips if observed is None else observed
@@ -77,6 +85,35 @@ class ReferenceBank:
     @property
     def num_frames(self) -> int:
         return len(self.qpos)
+
+
+def baked_states(bake_dir: str | Path, clips: ClipSet) -> tuple[ClipSet, tuple[list, list]]:
+    """The clips of ``clips`` that the bake holds, cut to the baked frames (and before a baked
+    fall), with the bake's (qpos, qvel) per clip: ``ReferenceBank.build``'s ``states``."""
+    from .bake import read_manifest
+
+    folder = Path(bake_dir)
+    manifest = read_manifest(folder)
+    names, qpos, qvel = [], [], []
+    for name in clips.names:
+        figures = manifest["clips"].get(name)
+        if figures is None:
+            continue
+        with np.load(folder / f"{name}.npz") as z:
+            q, v = z["qpos"].astype(np.float64), z["qvel"].astype(np.float64)
+        falls = figures.get("fall_times_s") or []
+        n = min(len(q), int(round(falls[0] * CONTROL_FPS)) if falls else len(q))
+        if n >= 2 * CONTROL_FPS:  # too short a stretch to start episodes from
+            names.append(name)
+            qpos.append(q[:n])
+            qvel.append(v[:n])
+    if not names:
+        raise DataError(f"{folder}: none of the {len(clips)} training clips is baked there "
+                        f"(at least 2 s before a fall)")
+    sub = clips.select(names)
+    cut = ClipSet(sub.names, tuple(r[:len(q)] for r, q in zip(sub.root_pos_m, qpos)),
+                  tuple(r[:len(q)] for r, q in zip(sub.local_quat_wxyz, qpos)), sub.skipped)
+    return cut, (qpos, qvel)
 
 
 def kinematic_motion(clips: ClipSet, model_path: str, interval_s: float, skeleton,

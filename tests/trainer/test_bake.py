@@ -62,3 +62,30 @@ def test_the_cli_bakes_and_reports(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "1 of 1 clips baked" in r.stdout
     assert (tmp_path / "bake" / "dataset-2_walk_normal_001.npz").is_file()
+
+
+def test_a_bake_becomes_the_training_reference_cut_before_a_fall(two_clips, tmp_path):
+    from trainer.errors import DataError
+    from trainer.reference import ReferenceBank, baked_states
+
+    run_bake(two_clips, tmp_path, budget=40)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    unbaked = ClipSet(two_clips.names + ("c",), two_clips.root_pos_m + (two_clips.root_pos_m[0],),
+                      two_clips.local_quat_wxyz + (two_clips.local_quat_wxyz[0],))
+    clips, (qpos, qvel) = baked_states(tmp_path, unbaked)
+    assert "c" not in clips.names and set(clips.names) <= {"a", "b"}
+    for i, name in enumerate(clips.names):
+        with np.load(tmp_path / f"{name}.npz") as z:
+            n = len(qpos[i])
+            np.testing.assert_array_equal(qpos[i], z["qpos"][:n].astype(np.float64))
+        falls = manifest["clips"][name]["fall_times_s"]
+        assert n == (round(falls[0] * 30) if falls else 61) and len(clips.root_pos_m[i]) == n
+    humanoid = default_humanoid()
+    model = humanoid.compile()
+    bank = ReferenceBank.build(clips, model, QposLayout.of(humanoid, model), None, (qpos, qvel))
+    np.testing.assert_array_equal(bank.qpos, np.concatenate(qpos))  # starts: the bake's states
+    mocap = ReferenceBank.build(clips, model, QposLayout.of(humanoid, model))
+    assert not np.allclose(bank.features.body_pos_m, mocap.features.body_pos_m, atol=1e-3)
+    with pytest.raises(DataError, match="none of the"):
+        baked_states(tmp_path, ClipSet(("c",), two_clips.root_pos_m[:1],
+                                       two_clips.local_quat_wxyz[:1]))
