@@ -169,17 +169,3 @@ def test_the_request_plans_by_default_on_the_learned_reference(walk_2s):
     assert tuned.report.to_dict()["planner"]["key_retries"] == 0
     costs = report["planner"]["cost_per_key"]
     assert len(costs) == len(report["keys"]) - 1 and all(0.0 <= c < 1e4 for c in costs)
-
-
-def test_repeated_dead_ends_at_one_time_go_back_further():
-    from blender_addon.core.planner import PlanStats
-
-    planner = SamplingPlanner(default_humanoid(), PlannerConfig(backtrack_s=1.0,
-                                                                backtrack_deepen_after=3))
-    stats = PlanStats()
-    assert planner._backtrack_s(stats, 11.0) == 1.0
-    stats.dead_ends_s += [10.9, 11.0, 11.1, 4.0]  # three near 11 s, one elsewhere
-    assert planner._backtrack_s(stats, 11.0) == 2.0
-    assert planner._backtrack_s(stats, 4.2) == 1.0
-    stats.dead_ends_s += [10.8, 11.2, 11.0]
-    assert planner._backtrack_s(stats, 11.0) == 3.0

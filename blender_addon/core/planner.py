@@ -7,14 +7,14 @@ legs and trunk held over the segment (drawn fresh each segment, as SAMCON's); th
 candidate per state runs with no offset. All candidates of a segment are one
 ``mujoco.rollout`` call on the thread pool. The ``kept`` cheapest end states go on
 (``planner_cost.StepCost``: reference tracking, balance, key hits, falls). When every candidate
-fell (a dead end) the search goes back ``backtrack_s`` (further when dead ends recur at one
-time) and retries with more samples; a segment whose cost spikes above its recent history is
-redone with twice the samples; a key whose root the plan misses by more than
-``key_tolerance_m`` is planned again from the previous key, the closest attempt kept. At the
-end the parent links are followed back from the cheapest state: the committed motion is the
-simulated states of one candidate chain, exactly what MuJoCo computed from the chosen controls
-(``PlanResult.ctrl`` replays it). Deterministic for a seed, and independent of the thread
-count (each rollout is its own simulation; only the noise is random, drawn here).
+fell (a dead end) the search goes back ``backtrack_s`` and retries with more samples; a
+segment whose cost spikes above its recent history is redone with twice the samples; a key
+whose root the plan misses by more than ``key_tolerance_m`` is planned again from the previous
+key, the closest attempt kept. At the end the parent links are followed back from the cheapest
+state: the committed motion is the simulated states of one candidate chain, exactly what MuJoCo
+computed from the chosen controls (``PlanResult.ctrl`` replays it). Deterministic for a seed,
+and independent of the thread count (each rollout is its own simulation; only the noise is
+random, drawn here).
 No bpy or torch here.
 """
 
@@ -74,9 +74,6 @@ class PlannerConfig:
     max_backtracks: int = 20
     """Dead ends retried per clip before a fall is accepted (and reported). Clips without
     pushes rarely need more than 3; a pushed 5 s turn needed 10-16 to stay up."""
-    backtrack_deepen_after: int = 3
-    """Dead ends at the same time (within 0.5 s) after which a dead end goes back one more
-    ``backtrack_s``."""
     backtrack_growth: float = 2.0
     """Samples multiply by this on each retry of the same stretch (up to 8×)."""
     key_tolerance_m: float = 0.05
@@ -221,11 +218,10 @@ class SamplingPlanner:
                                       int(self.config.samples * grow), rng, stats)
                 if np.all(beam.fallen.any(axis=1)) and stats.backtracks < \
                         self.config.max_backtracks:
-                    t_dead = round(bounds[k + 1] / 30, 2)
-                    back = max(0, k - int(round(self._backtrack_s(stats, t_dead) * 30 / seg)))
+                    back = max(0, k - int(round(self.config.backtrack_s * 30 / seg)))
                     retries[back] = retries.get(back, 0) + 1
                     stats.backtracks += 1
-                    stats.dead_ends_s.append(t_dead)
+                    stats.dead_ends_s.append(round(bounds[k + 1] / 30, 2))
                     del beams[back + 1:]
                     keys.forget_after(back)
                     k = back
@@ -237,14 +233,6 @@ class SamplingPlanner:
             runner.close()
         stats.segments = len(bounds) - 1
         yield _trace(beams, runner.ncontrol, stats)
-
-
-    def _backtrack_s(self, stats: PlanStats, t_dead_s: float) -> float:
-        """How far a dead end at ``t_dead_s`` goes back: ``backtrack_s``, one more of it for
-        every ``backtrack_deepen_after`` dead ends already met within 0.5 s of this one (a
-        state that every retry from 1 s back still falls from was doomed earlier)."""
-        near = sum(abs(t - t_dead_s) <= 0.5 for t in stats.dead_ends_s)
-        return self.config.backtrack_s * (1 + near // max(1, self.config.backtrack_deepen_after))
 
 
 class _Runner:
