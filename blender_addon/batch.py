@@ -83,6 +83,9 @@ def parser(scene_open: bool) -> argparse.ArgumentParser:
     p.add_argument("--rig", default="auto", help="mapping preset when the armature has no "
                    "mapping table: auto, " + ", ".join(PRESETS))
     p.add_argument("--mapping", type=Path, default=None, help="a mapping preset file (JSON)")
+    p.add_argument("--onto", choices=("controls", "deform"), default="controls",
+                   help="on a control rig (Rigify): write onto its FK controls (default) or onto "
+                   "the deform bones (for export)")
     p.add_argument("--report", type=Path, default=None, help="write the bake report here")
     return p
 
@@ -134,7 +137,7 @@ def options_from_args(args: argparse.Namespace, settings=None):
                        assist=args.assist, mode=args.mode,
                        kinematic_model=str(args.kinematic_model.resolve())
                        if args.kinematic_model is not None else POLICY_AUTO,
-                       reference=args.reference)
+                       reference=args.reference, onto=args.onto)
 
 
 def run(args: argparse.Namespace, scene_open: bool) -> int:

@@ -33,12 +33,20 @@ from .bake_logic import (
 )
 from .bake_options import (
     MODE_KINEMATIC,
+    ONTO_CONTROLS,
     OUTPUT_SUFFIX,
     BakeOptions,
     keys_in_range,
     load_kinematic_model,
     physics_request,
 )
+from .control_rig import (
+    action_key_frames,
+    control_rig,
+    control_writes,
+    driven_bones,
+    evaluated_samples,
+)  # fmt: skip
 from .report_text import kinematic_summary, physics_summary
 from .rig_read import armature_rest, bone_path, key_frames, pose_samples
 from .rotation_modes import channels_from_quat, rotation_property
@@ -118,13 +126,23 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
         raise BakeError(f"hips bone {hips!r} is connected to its parent, so it cannot carry "
                         "the root motion; disconnect it")
     fps = scene.render.fps / scene.render.fps_base
-    frames = keys_in_range(key_frames(obj, source, src_slot, list(bones.values()), hips),
-                           options.frame_range)
+    driven = bool(driven_bones(obj, bones))
+    controls = control_rig(obj, bones) if options.onto == ONTO_CONTROLS else None
+    if driven and options.onto == ONTO_CONTROLS and controls is None:
+        raise BakeError(f"constraints drive the mapped bones of {obj.name} (a control rig) "
+                        "whose controls this add-on does not know; bake onto the deform "
+                        "bones instead")
+    if controls is not None:
+        bones, hips = dict(controls.bones), controls.bones["Hips"]
+    found = action_key_frames(source, src_slot) if driven else key_frames(
+        obj, source, src_slot, list(bones.values()), hips)
+    frames = keys_in_range(found, options.frame_range)
     if len(frames) < 2:
         raise BakeError(f"need at least 2 keys on the mapped bones of {obj.name} "
                         f"(action {source.name}), found {len(frames)}"
                         + (f" at frame {frames[0]:g}" if len(frames) else ""))
-    samples = pose_samples(obj, source, src_slot, frames, rest)
+    samples = (evaluated_samples(scene, obj, source, src_slot, frames, rest) if driven
+               else pose_samples(obj, source, src_slot, frames, rest))
     mapped = map_rig(rest, samples, bones, preset, scene.unit_settings.scale_length)
     keys = keyframes_from_samples(mapped, samples, fps)
     t_read = time.perf_counter() - t0
@@ -137,16 +155,24 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
     mapped_idx = mapped.mapped_bones()
     unmapped = [j for j in range(len(rest.names)) if j not in set(mapped_idx)]
     hips_chain = _ancestors(rest.parents, mapped.hips_bone)
-    keep = pose_samples(obj, source, src_slot, out, rest, bones=unmapped, loc_bones=hips_chain)
+    keep = (evaluated_samples(scene, obj, source, src_slot, out, rest) if driven else
+            pose_samples(obj, source, src_slot, out, rest, bones=unmapped, loc_bones=hips_chain))
     basis, hips_loc = pose_from_canonical(mapped, root, rot, keep)
     if not (np.all(np.isfinite(basis)) and np.all(np.isfinite(hips_loc))):
         raise BakeError("the simulated motion has non-finite values; nothing was written")
     t_w = time.perf_counter()
-    name, channels = _write(obj, settings, source, ident, options, rest, mapped_idx,
-                            mapped.hips_bone, out, basis, hips_loc)
+    if controls is not None:
+        writes = control_writes(scene, obj, source, src_slot, controls, mapped, keep, out,
+                                basis, hips_loc)
+    else:
+        writes = _bone_writes(rest, mapped_idx, mapped.hips_bone, basis, hips_loc)
+    name, channels = _write(obj, settings, source, ident, options, out, writes)
     t_write = time.perf_counter() - t_w
     summary.update(action=name, preset=mapped.rig_map.preset, policy=policy,
-                   first_frame=float(out[0]), last_frame=float(out[-1]))
+                   first_frame=float(out[0]), last_frame=float(out[-1]),
+                   written_onto=(f"{controls.kind} controls" if controls is not None else
+                                 "deform bones (their constraints override these keys)"
+                                 if driven else "mapped bones"))
     if settings is not None:
         settings.report_json = json.dumps(summary)
     yield BakeResult(name, len(out), channels, summary,
@@ -190,8 +216,19 @@ def _ancestors(parents: np.ndarray, j: int) -> list[int]:
     return out
 
 
-def _write(obj, settings, source, ident, options: BakeOptions, rest, mapped_idx, hips, out,
-           basis, hips_loc) -> tuple[str, int]:
+def _bone_writes(rest, mapped_idx, hips, basis, hips_loc) -> list[tuple[str, str, np.ndarray]]:
+    """(data path, group, values [T, k]) for the mapped bones' rotations and the hips' location."""
+    writes = []
+    for j in mapped_idx:
+        name, mode = rest.names[j], rest.rotation_modes[j]
+        writes.append((bone_path(name, rotation_property(mode)), name,
+                       channels_from_quat(mode, basis[:, j])))
+    writes.append((bone_path(rest.names[hips], "location"), rest.names[hips], hips_loc))
+    return writes
+
+
+def _write(obj, settings, source, ident, options: BakeOptions, out,
+           writes: list[tuple[str, str, np.ndarray]]) -> tuple[str, int]:
     """Write the dense channels; on any failure undo what was written here and re-raise."""
     assigned = obj.animation_data.action
     old_baked = settings.baked_action if settings is not None else None
@@ -206,13 +243,9 @@ def _write(obj, settings, source, ident, options: BakeOptions, rest, mapped_idx,
             target = created = action_io.copy_action(source, source.name + suffix)
         writer = action_io.CurveWriter(target, slot_for(target, ident))
         channels = 0
-        for j in mapped_idx:
-            name, mode = rest.names[j], rest.rotation_modes[j]
-            values = channels_from_quat(mode, basis[:, j])
-            writer.write(bone_path(name, rotation_property(mode)), name, out, values)
+        for path, group, values in writes:
+            writer.write(path, group, out, values)
             channels += values.shape[1]
-        writer.write(bone_path(rest.names[hips], "location"), rest.names[hips], out, hips_loc)
-        channels += 3
         action_io.assign(obj, target, ident)
     except Exception:
         import bpy

@@ -25,6 +25,7 @@ from ..core.skeleton import JOINT_NAMES
 POLICY_AUTO, POLICY_TRACKER = "auto", "tracker"
 MODE_PHYSICS, MODE_KINEMATIC = "physics", "kinematic"
 MODES = (MODE_PHYSICS, MODE_KINEMATIC)
+ONTO_CONTROLS, ONTO_DEFORM = "controls", "deform"
 OUTPUT_SUFFIX = {MODE_PHYSICS: "_physics", MODE_KINEMATIC: "_kinematic"}
 REFERENCE_SLERP, REFERENCE_KINEMATIC = REFERENCES
 KINEMATIC_INTERVAL_S: tuple[float, float] = next(
@@ -88,6 +89,10 @@ class BakeOptions:
     kinematic_model: str = POLICY_AUTO
     """"auto" (the bundled ``assets/kinematic.onnx``) or a kinematic model file path: the
     kinematic preview's model, and the learned reference's."""
+    onto: str = ONTO_CONTROLS
+    """On a control rig (Rigify): write the result onto its FK controls (switched to FK), so it
+    stays an editable rig animation, or onto the deform bones ("deform", for export: their
+    constraints override those keys inside Blender). Plain armatures: the mapped bones."""
     reference: str | None = None
     """Physics mode: the dense motion a tracking controller follows between the keys (the key
     tracker's PD targets and the assist's target, a tracking policy's observation): "slerp" (the
@@ -100,6 +105,8 @@ class BakeOptions:
         runs)."""
         if self.mode not in MODES:
             raise UserError(f"mode {self.mode!r} is not one of {', '.join(MODES)}")
+        if self.onto not in (ONTO_CONTROLS, ONTO_DEFORM):
+            raise UserError(f"onto {self.onto!r} is not one of {ONTO_CONTROLS}, {ONTO_DEFORM}")
         if self.reference is not None and self.reference not in REFERENCES:
             raise UserError(f"reference {self.reference!r} is not one of "
                              f"{', '.join(REFERENCES)}")

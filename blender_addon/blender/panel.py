@@ -201,7 +201,10 @@ class PIB_PT_output(_Sub, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
-        settings = context.active_object.physics_inbetween
+        obj = context.active_object
+        settings = obj.physics_inbetween
+        if "rig_id" in obj.data:  # a generated Rigify rig
+            layout.prop(settings, "onto")
         layout.prop(settings, "use_in_place")
         row = layout.row(align=True)
         row.prop(settings, "use_frame_range", text="")

@@ -23,6 +23,8 @@ from ..core.skeleton import JOINT_NAMES
 from .bake_options import (
     MODE_KINEMATIC,
     MODE_PHYSICS,
+    ONTO_CONTROLS,
+    ONTO_DEFORM,
     POLICY_AUTO,
     POLICY_TRACKER,
     REFERENCE_KINEMATIC,
@@ -102,6 +104,14 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
         size=2, default=(1.0, 1.0), description="Key spacing (s) the checked policy supports")
     policy_reference: StringProperty(
         default="slerp", description="The reference the checked policy was trained on")
+    onto: EnumProperty(
+        name="Bake onto", default="CONTROLS",
+        items=[("CONTROLS", "Controls", "on a control rig (Rigify): its FK controls, switched to "
+                "FK, so the result stays an editable rig animation"),
+               ("DEFORM", "Deform bones", "the deform bones themselves (for export; inside "
+                "Blender a control rig's constraints override these keys)")],
+        description="Where a control rig's result is written (plain armatures: the mapped "
+                    "bones either way)")
     use_in_place: BoolProperty(
         name="Bake in place", default=False,
         description="Overwrite the assigned action (a copy <action>_keys keeps the keys) "
@@ -174,6 +184,7 @@ def bake_options(settings) -> BakeOptions:
                        budget=settings.budget if controller == "planner" else None,
                        random_pushes=random, frame_range=frame_range,
                        in_place=settings.use_in_place, bones=mapping_dict(settings),
+                       onto=ONTO_DEFORM if settings.onto == "DEFORM" else ONTO_CONTROLS,
                        assist=settings.assist,
                        mode=MODE_PHYSICS if physics else MODE_KINEMATIC,
                        kinematic_model=kinematic or POLICY_AUTO, reference=reference)
