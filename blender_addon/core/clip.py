@@ -16,7 +16,7 @@ import numpy as np
 from .bvh import BvhMotion, detect_unit_scale_m, detect_up_axis, read_bvh
 from .retarget import RigMap, SourceSkeleton, build_rig_map, from_canonical, to_canonical
 from .rig_names import CALIBRATION_POSES, resolve_mapping
-from .rotations import quat_identity, quat_rotate, quat_slerp
+from .rotations import quat_conj, quat_identity, quat_rotate, quat_slerp
 from .skeleton import JOINT_INDEX, Skeleton
 
 
@@ -144,13 +144,18 @@ def bvh_from_canonical(loaded: LoadedBvh, clip: CanonicalClip) -> BvhMotion:
     keep = loaded.motion.local_rotations_quat_wxyz()[:1]
     basis, hips_pos = from_canonical(loaded.rig_map, loaded.source, clip.root_pos_m,
                                      clip.local_quat_wxyz, keep)
-    # the translation lives on the carrier joint, in its parent's frame; joints above the hips
-    # are static in the files we read (Bandai's joint_Root), so subtracting their origin is exact
+    # the translation lives on the carrier joint (the hips, or a root bone above them), in
+    # its parent's frame: place it as it is, then move it by what the hips still miss
     carrier = loaded.hips_joint
-    trans = hips_pos
+    hips = loaded.rig_map.bone_index[0]
+    _, pos0 = loaded.motion.global_transforms()
     parent = loaded.source.parents[carrier]
-    if parent >= 0:
-        _, pos0 = loaded.motion.global_transforms()
-        trans = hips_pos - pos0[0, parent]
+    trans = hips_pos - (pos0[0, parent] if parent >= 0 else 0.0)
+    if carrier != hips:
+        trial = loaded.motion.with_local_rotations(basis, trans, loaded.motion.frame_time_s,
+                                                   translation_joint=carrier)
+        rot_g, pos_g = trial.global_transforms()
+        miss = hips_pos - pos_g[:, hips]
+        trans = trans + (miss if parent < 0 else quat_rotate(quat_conj(rot_g[:, parent]), miss))
     return loaded.motion.with_local_rotations(basis, trans, loaded.motion.frame_time_s,
                                               translation_joint=carrier)

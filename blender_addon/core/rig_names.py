@@ -67,8 +67,13 @@ PRESETS: dict[str, dict[str, str]] = {
         }).items()
     },
 }  # fmt: skip
+# the same rig's metarig (no prefix) and its ORG- bones (a clip exported from those)
+PRESETS["rigify_metarig"] = {j: b[len("DEF-"):] for j, b in PRESETS["rigify"].items()}
+PRESETS["rigify_org"] = {j: "ORG-" + b for j, b in PRESETS["rigify_metarig"].items()}
 
-_IGNORED = re.compile(r"twist|roll|finger|thumb|index|middle|ring|pinky|_end$|end$|nub|site", re.I)
+# end bones: "Hand_end", "head.end", "HeadEnd" (camel case), but not Daz's "lShldrBend"
+_IGNORED = re.compile(r"twist|roll|finger|thumb|index|middle|ring|pinky|[_.\s-]end$|^end$|"
+                      r"(?-i:[a-z0-9]End$)|nub|site", re.I)
 _PART_WORDS = ("hand", "wrist", "foot", "ankle", "toe", "hip", "thumb", "arm", "leg", "shoulder",
                "collar", "clavicle", "elbow", "knee", "finger", "upleg", "forearm")
 
@@ -173,8 +178,11 @@ def auto_map(names: Sequence[str], parents: Sequence[int], check: bool = True) -
         if foot is not None:
             found[f"Foot_{side}"] = foot
             toes = [i for i in usable if parents[i] == foot]
-            if toes:
-                found[f"Toes_{side}"] = toes[0]
+            # a toe-named bone one level further wins (Daz: Foot > Metatarsals > Toe)
+            named = [i for i in usable if _has_word(names[i], ("toe", "ball")) and (
+                parents[i] == foot or parents[i] in toes)]
+            if named or toes:
+                found[f"Toes_{side}"] = _topmost(named, parents) if named else toes[0]
             lower = up(foot)
             if lower >= 0:
                 found[f"LowerLeg_{side}"] = lower
