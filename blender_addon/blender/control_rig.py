@@ -75,7 +75,11 @@ def _evaluating(scene, obj, action, slot):
     old_action = ad.action
     old_slot = getattr(action_io.assigned_slot(obj), "identifier", None)
     frame = (scene.frame_current, scene.frame_subframe)
-    pose = {pb.name: (pb.matrix_basis.copy(), dict(pb.items())) for pb in obj.pose.bones}
+    # numbers only: the switches set here are numbers (groups such as rigify_parameters
+    # cannot be assigned back on Blender 4.2)
+    pose = {pb.name: (pb.matrix_basis.copy(), {k: v for k, v in pb.items()
+                                               if isinstance(v, (int, float))})
+            for pb in obj.pose.bones}
     try:
         action_io.assign(obj, action, getattr(slot, "identifier", None))
         yield
