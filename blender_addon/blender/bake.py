@@ -130,19 +130,11 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
     controls = control_rig(obj, bones) if options.onto == ONTO_CONTROLS else None
     if driven and options.onto == ONTO_CONTROLS and controls is None:
         raise BakeError(f"constraints drive the mapped bones of {obj.name} (a control rig) "
-                        "whose controls this add-on does not know; bake onto the deform "
-                        "bones instead")
+                        "whose controls are unknown here; bake onto the deform bones instead")
     if controls is not None:
         bones, hips = dict(controls.bones), controls.bones["Hips"]
-    found = action_key_frames(source, src_slot) if driven else key_frames(
-        obj, source, src_slot, list(bones.values()), hips)
-    frames = keys_in_range(found, options.frame_range)
-    if len(frames) < 2:
-        raise BakeError(f"need at least 2 keys on the mapped bones of {obj.name} "
-                        f"(action {source.name}), found {len(frames)}"
-                        + (f" at frame {frames[0]:g}" if len(frames) else ""))
-    samples = (evaluated_samples(scene, obj, source, src_slot, frames, rest) if driven
-               else pose_samples(obj, source, src_slot, frames, rest))
+    frames, samples = _read_keys(scene, obj, source, src_slot, rest, bones, hips, driven,
+                                 options.frame_range)
     mapped = map_rig(rest, samples, bones, preset, scene.unit_settings.scale_length)
     keys = keyframes_from_samples(mapped, samples, fps)
     t_read = time.perf_counter() - t0
@@ -170,14 +162,32 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
     t_write = time.perf_counter() - t_w
     summary.update(action=name, preset=mapped.rig_map.preset, policy=policy,
                    first_frame=float(out[0]), last_frame=float(out[-1]),
-                   written_onto=(f"{controls.kind} controls" if controls is not None else
-                                 "deform bones (their constraints override these keys)"
-                                 if driven else "mapped bones"))
+                   written_onto=_written_onto(controls, driven))
     if settings is not None:
         settings.report_json = json.dumps(summary)
     yield BakeResult(name, len(out), channels, summary,
                      {"read_s": t_read, "simulate_s": t_sim, "write_s": t_write,
                       "total_s": time.perf_counter() - t0}, out, root, rot)
+
+
+def _read_keys(scene, obj, source, src_slot, rest, bones, hips, driven, frame_range):
+    """The key frames (at least two) and the rig's pose at them."""
+    found = action_key_frames(source, src_slot) if driven else key_frames(
+        obj, source, src_slot, list(bones.values()), hips)
+    frames = keys_in_range(found, frame_range)
+    if len(frames) < 2:
+        raise BakeError(f"need at least 2 keys on the mapped bones of {obj.name} "
+                        f"(action {source.name}), found {len(frames)}"
+                        + (f" at frame {frames[0]:g}" if len(frames) else ""))
+    samples = (evaluated_samples(scene, obj, source, src_slot, frames, rest) if driven else
+               pose_samples(obj, source, src_slot, frames, rest))
+    return frames, samples
+
+
+def _written_onto(controls, driven: bool) -> str:
+    if controls is not None:
+        return f"{controls.kind} controls"
+    return "deform bones (their constraints override these keys)" if driven else "mapped bones"
 
 
 def _motion(options: BakeOptions, keys, frames: np.ndarray, fps: float, axes_quat_wxyz):
