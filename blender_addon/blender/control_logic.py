@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.retarget import rotation_error_deg
 from ..core.rotations import quat_from_matrix, quat_normalize
 from .rig_logic import ArmatureRest
 
@@ -114,8 +115,6 @@ def corrected_control(target_rot: np.ndarray, deform_rot: np.ndarray, control_ma
     return out
 
 
-def rotation_errors_deg(a_rot: np.ndarray, b_rot: np.ndarray) -> np.ndarray:
-    """Angles between rotation matrices [..., 3, 3] (scale removed first), degrees."""
-    m = np.swapaxes(_rot(a_rot), -1, -2) @ _rot(b_rot)
-    tr = np.clip((np.trace(m, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    return np.degrees(np.arccos(tr))
+def rotation_errors_deg(a_mat: np.ndarray, b_mat: np.ndarray) -> np.ndarray:
+    """Angles between the rotations of 4x4 (or 3x3) matrices, scale removed first, degrees."""
+    return rotation_error_deg(quat_from_matrix(_rot(a_mat)), quat_from_matrix(_rot(b_mat)))

@@ -24,10 +24,12 @@ from .control_logic import (
     rotation_errors_deg,
 )  # fmt: skip
 from .rig_logic import ArmatureRest, armature_globals
-from .rig_read import bone_path, object_matrices
+from .rig_read import bone_matrices, bone_path, object_matrices
 from .rotation_modes import channels_from_quat, rotation_property
 
 SOLVE_PASSES = 6
+SOLVE_TOLERANCE_DEG = 1e-3
+SOLVE_TOLERANCE_POS = 1e-5  # rig units
 CONTROL_TOLERANCE_DEG = 0.1
 CONTROL_TOLERANCE_M = 1e-3
 """How far a control rig's bones may end from the motion written onto its controls."""
@@ -35,8 +37,6 @@ CONTROL_TOLERANCE_M = 1e-3
 
 class ControlRigError(UserError):
     """A control rig that cannot carry the motion; nothing is written."""
-SOLVE_TOLERANCE_DEG = 1e-3
-SOLVE_TOLERANCE_POS = 1e-5  # rig units
 
 
 def driven_bones(obj, bones: dict[str, str]) -> list[str]:
@@ -62,10 +62,7 @@ def action_key_frames(action, slot) -> np.ndarray:
 
 
 def _pose_matrices(obj) -> np.ndarray:
-    bones = obj.pose.bones
-    mats = np.empty(len(bones) * 16, dtype=np.float32)
-    bones.foreach_get("matrix", mats)
-    return mats.reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)
+    return bone_matrices(obj.pose.bones, "matrix")
 
 
 @contextmanager
@@ -153,19 +150,19 @@ def solve_controls(scene, obj, action, slot, rig: ControlRig, rest: ArmatureRest
                 obj.pose.bones[name][FK_SWITCH_PROPERTY] = 1.0
             for pb, basis in warm.items():
                 pb.matrix_basis = basis
+            _update(scene, obj)
             for _ in range(SOLVE_PASSES):
                 for depth in sorted(levels):
-                    bpy_update(scene, obj)
                     pose = _pose_matrices(obj)
                     for j, pb in levels[depth]:
                         pb.matrix = _matrix(corrected_control(target_mats[j][i][:3, :3], pose[j],
                                                               np.array(pb.matrix)))
-                bpy_update(scene, obj)
+                    _update(scene, obj)
                 miss = target_mats[hips][i][:3, 3] - _pose_matrices(obj)[hips, :3, 3]
                 m = np.array(root.matrix)
                 m[:3, 3] += miss
                 root.matrix = _matrix(m)
-                bpy_update(scene, obj)
+                _update(scene, obj)
                 pose = _pose_matrices(obj)
                 err = max(float(rotation_errors_deg(pose[j], target_mats[j][i])) for j, _ in pairs)
                 miss = target_mats[hips][i][:3, 3] - pose[hips, :3, 3]
@@ -207,18 +204,20 @@ def control_writes(scene, obj, action, slot, controls, mapped, keep, out, basis,
         if name == controls.root_control:
             writes.append((bone_path(name, "location"), name, mats[:, :3, 3]))
     for name in controls.fk_switches:
-        writes.append((f'{bone_path(name, "")[:-1]}["{FK_SWITCH_PROPERTY}"]', name,
+        writes.append((bone_path(name, f'["{FK_SWITCH_PROPERTY}"]'), name,
                        np.ones((len(out), 1))))
     return writes
 
 
-def bpy_update(scene, obj) -> None:
+def _update(scene, obj) -> None:
     """Evaluate the rig after pose or custom-property changes (drivers included)."""
     import bpy
 
     obj.update_tag()
-    bpy.context.view_layer.update() if bpy.context.scene == scene else scene.frame_set(
-        scene.frame_current)
+    if bpy.context.scene == scene:
+        bpy.context.view_layer.update()
+    else:
+        scene.frame_set(scene.frame_current)
 
 
 def _matrix(m: np.ndarray):

@@ -22,19 +22,27 @@ def armature_rest(obj) -> ArmatureRest:
     names = tuple(b.name for b in bones)
     index = {n: i for i, n in enumerate(names)}
     parents = np.array([index[b.parent.name] if b.parent else -1 for b in bones])
-    mats = np.empty(len(bones) * 16, dtype=np.float32)
-    bones.foreach_get("matrix_local", mats)
-    # foreach_get gives each 4x4 column-major
-    mats = mats.reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)
+    mats = bone_matrices(bones, "matrix_local")
     lengths = np.array([b.length for b in bones])
     modes = tuple(obj.pose.bones[n].rotation_mode for n in names)
     return ArmatureRest(names, parents, mats, lengths, modes)
 
 
+def bone_matrices(bones, prop: str) -> np.ndarray:
+    """A 4x4 matrix property of every bone or pose bone, [N, 4, 4] float64."""
+    mats = np.empty(len(bones) * 16, dtype=np.float32)
+    bones.foreach_get(prop, mats)
+    # foreach_get gives each 4x4 column-major
+    return mats.reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)
+
+
 def bone_path(name: str, prop: str) -> str:
+    """The data path of a pose bone's property (``'location'``) or custom property
+    (``'["IK_FK"]'``)."""
     import bpy
 
-    return f'pose.bones["{bpy.utils.escape_identifier(name)}"].{prop}'
+    sep = "" if prop.startswith("[") else "."
+    return f'pose.bones["{bpy.utils.escape_identifier(name)}"]{sep}{prop}'
 
 
 def _evaluate(fcs: dict, path: str, width: int, frames: np.ndarray, default) -> np.ndarray:

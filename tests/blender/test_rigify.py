@@ -13,8 +13,8 @@ from blender_addon.blender import action_io, panel, props
 from blender_addon.blender.bake import BakeError, bake
 from blender_addon.blender.bake_logic import canonical_pose, map_rig
 from blender_addon.blender.bake_options import BakeOptions
-from blender_addon.blender.control_rig import _pose_matrices, control_rig, evaluated_samples
-from blender_addon.blender.rig_read import armature_rest
+from blender_addon.blender.control_rig import control_rig, evaluated_samples
+from blender_addon.blender.rig_read import armature_rest, bone_matrices
 from blender_addon.core.retarget import rotation_error_deg
 from blender_addon.core.rig_names import PRESETS
 
@@ -66,7 +66,7 @@ def test_a_bake_writes_the_fk_controls_and_plays_back_the_motion():
     worst = 0.0
     for f in res.frame_numbers[::7]:
         bpy.context.scene.frame_set(int(f))
-        m = _pose_matrices(rig)
+        m = bone_matrices(rig.pose.bones, "matrix")
         for deform in PRESETS["rigify"].values():
             org = "ORG-" + deform[len("DEF-"):]
             worst = max(worst, float(np.linalg.norm(m[idx[deform], :3, 3] - m[idx[org], :3, 3])))
