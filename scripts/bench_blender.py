@@ -41,8 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     keys = key_frames_wanted(f0, float(scene.frame_end), 30, 300)
     thin_to_keys(obj, keys)
     scene.frame_end = int(keys[-1])
-    configs = {"physics, default policy, assist 0": BakeOptions(),
-               "physics, default policy, assist 1": BakeOptions(assist=1.0),
+    configs = {"physics, default policy, assist 0": BakeOptions(controller="policy"),
+               "physics, default policy, assist 1": BakeOptions(controller="policy",
+                                                                   assist=1.0),
                "physics, key tracker, assist 0": BakeOptions(policy=POLICY_TRACKER),
                "physics, key tracker, assist 1": BakeOptions(policy=POLICY_TRACKER, assist=1.0),
                "kinematic preview": BakeOptions(mode="kinematic")}
