@@ -19,6 +19,22 @@ for p in (ROOT, ROOT / "tests"):
         sys.path.insert(0, str(p))
 
 
+_exit_status = [0]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _exit_status[0] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """Leave without bpy's interpreter-exit teardown: once Rigify has generated a rig it hangs
+    on bpy 4.5 and segfaults on 4.2, after every test has passed and been reported."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_exit_status[0])
+
+
 def pytest_configure(config):
     config.addinivalue_line("markers", "extension_build: builds the extension zip and installs "
                             "it in a bare bpy venv (in the normal suite; ~10-20 s once cached)")

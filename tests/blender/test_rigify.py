@@ -18,11 +18,6 @@ from blender_addon.blender.rig_read import armature_rest, bone_matrices
 from blender_addon.core.retarget import rotation_error_deg
 from blender_addon.core.rig_names import PRESETS
 
-# The bpy 4.2 module segfaults at interpreter exit once Rigify has generated a rig (all tests
-# pass, the process then exits 139); 4.5, 5.0 and 5.3 run them cleanly.
-pytestmark = pytest.mark.skipif(bpy.app.version < (4, 4, 0),
-                                reason="bpy 4.2 crashes at exit after a Rigify generation")
-
 
 def _canonical(rig, action, frames, keys_action, key_frames):
     """``action``'s motion at ``frames`` as the add-on reads it, mapped as a bake maps the rig
