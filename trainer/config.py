@@ -44,6 +44,10 @@ class EnvConfig:
     motion this humanoid can make, replace the mocap as episode starts and as what the reward
     compares with (up to a baked fall); the policy still observes the keys (and the learned
     reference) of the mocap. Empty: the mocap."""
+    bake_smoothing_frames: float = 1.0
+    """σ (frames at 30 Hz) of the Gaussian the bake is smoothed by for the reward (episodes
+    still start from its exact states); 0: the exact states. Measured on the bake: the exact
+    states scored against the smoothed (σ 1) get 0.29-0.48 per step, against the mocap 0.006."""
     kinematic_model: str = ""
     """ONNX kinematic in-betweener for ``reference = "kinematic"``; empty: the shipped one."""
     key_interval_s: tuple[float, float] = (1.0, 1.0)

@@ -58,11 +58,13 @@ class ReferenceBank:
 
     @staticmethod
     def build(clips: ClipSet, model, layout, observed: ClipSet | None = None,
-              states: tuple[list, list] | None = None) -> ReferenceBank:
+              states: tuple[list, list] | None = None,
+              scored: tuple[list, list] | None = None) -> ReferenceBank:
         """``observed``: another motion of the same clips (frame for frame) for the policy to
         observe and the PD base to follow, e.g. ``kinematic_motion``. ``states``: (qpos, qvel)
         lists, frame for frame, of what episodes start from and the reward compares with
-        (``baked_states``); None: the mocap's."""
+        (``baked_states``); None: the mocap's. ``scored``: other (qpos, qvel) lists for the
+        reward alone (``smoothed_states`` of a bake); None: ``states``."""
         if states is None:
             states = ([], [])
             for root, rot in zip(clips.root_pos_m, clips.local_quat_wxyz):
@@ -71,7 +73,8 @@ class ReferenceBank:
                 states[1].append(v)
         qpos, qvel = states
         length = np.array([len(r) for r in clips.root_pos_m])
-        if [len(q) for q in qpos] != length.tolist():
+        scored = scored or states
+        if not ([len(q) for q in qpos] == [len(q) for q in scored[0]] == length.tolist()):
             raise ValueError("the states must cover the same clips, frame for frame")
         start = np.concatenate([[0], np.cumsum(length)[:-1]])
         qpos_all, qvel_all = np.concatenate(qpos), np.concatenate(qvel)
@@ -80,7 +83,8 @@ class ReferenceBank:
             raise ValueError("the observed motion must cover the same clips, frame for frame")
         return ReferenceBank(clips.names, start, length, np.concatenate(seen.root_pos_m),
                              np.concatenate(seen.local_quat_wxyz), qpos_all, qvel_all,
-                             batched_reference_features(model, layout, qpos_all, qvel_all))
+                             batched_reference_features(model, layout, np.concatenate(scored[0]),
+                                                        np.concatenate(scored[1])))
 
     @property
     def num_frames(self) -> int:
@@ -114,6 +118,26 @@ def baked_states(bake_dir: str | Path, clips: ClipSet) -> tuple[ClipSet, tuple[l
     cut = ClipSet(sub.names, tuple(r[:len(q)] for r, q in zip(sub.root_pos_m, qpos)),
                   tuple(r[:len(q)] for r, q in zip(sub.local_quat_wxyz, qpos)), sub.skipped)
     return cut, (qpos, qvel)
+
+
+def smoothed_states(model, layout, qpos: np.ndarray, sigma_frames: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """States ``qpos`` [T, nq] low-passed by a Gaussian of ``sigma_frames`` (root path and
+    sign-aligned rotations, renormalised), velocities by finite differences at 30 Hz: a
+    planner bake without the jitter of its sampled offsets (white in time, so no policy can
+    reproduce it; scored against it, the product reward's velocity term is ~0.02)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    from blender_addon.core.kinematics import qpos_to_pose
+
+    root, rot = qpos_to_pose(layout, qpos)
+    rot = np.array(rot, copy=True)
+    for t in range(1, len(rot)):  # q and -q are one rotation: keep neighbours on one side
+        rot[t][np.sum(rot[t] * rot[t - 1], axis=-1) < 0] *= -1
+    root = gaussian_filter1d(root, sigma_frames, axis=0, mode="nearest")
+    rot = gaussian_filter1d(rot, sigma_frames, axis=0, mode="nearest")
+    rot /= np.linalg.norm(rot, axis=-1, keepdims=True)
+    return reference_qpos_qvel(model, layout, root, rot, CONTROL_FPS)
 
 
 def kinematic_motion(clips: ClipSet, model_path: str, interval_s: float, skeleton,

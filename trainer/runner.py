@@ -31,7 +31,7 @@ from .data import load_clips, training_clips
 from .env import CONTROL_HZ, InbetweenEnv
 from .errors import CheckpointError
 from .model import OBS_GROUPS, rsl_rl_models
-from .reference import ReferenceBank, baked_states, kinematic_motion
+from .reference import ReferenceBank, baked_states, kinematic_motion, smoothed_states
 
 
 def world() -> tuple[int, int]:
@@ -52,14 +52,19 @@ def make_env(cfg: TrainConfig, progress=None, humanoid=None) -> InbetweenEnv:
                            cfg.env.split)
     humanoid = humanoid or default_humanoid()
     model = humanoid.compile()
-    states = None
+    layout = QposLayout.of(humanoid, model)
+    states = scored = None
     if cfg.env.bake:
         clips, states = baked_states(cfg.env.bake, clips)
+        if cfg.env.bake_smoothing_frames > 0:
+            pairs = [smoothed_states(model, layout, q, cfg.env.bake_smoothing_frames)
+                     for q in states[0]]
+            scored = ([q for q, _ in pairs], [v for _, v in pairs])
     observed = None
     if cfg.env.reference == "kinematic":
         observed = kinematic_motion(clips, cfg.env.kinematic_model, cfg.env.key_interval_s[0],
                                     humanoid.skeleton, progress)
-    bank = ReferenceBank.build(clips, model, QposLayout.of(humanoid, model), observed, states)
+    bank = ReferenceBank.build(clips, model, layout, observed, states, scored)
     return InbetweenEnv(cfg.env, bank, humanoid, seed=cfg.run.seed + 1000 * rank,
                         threads=physics_threads(cfg))
 
