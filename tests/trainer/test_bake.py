@@ -10,7 +10,7 @@ from trainer_helpers import WALK, run_cli
 
 from blender_addon.core.defaults import default_humanoid
 from blender_addon.core.features import reference_qpos_qvel
-from blender_addon.core.kinematics import QposLayout
+from blender_addon.core.kinematics import QposLayout, qpos_to_pose
 from trainer.bake import clip_interval, run_bake
 from trainer.data import ClipSet, load_clips
 
@@ -89,3 +89,31 @@ def test_a_bake_becomes_the_training_reference_cut_before_a_fall(two_clips, tmp_
     with pytest.raises(DataError, match="none of the"):
         baked_states(tmp_path, ClipSet(("c",), two_clips.root_pos_m[:1],
                                        two_clips.local_quat_wxyz[:1]))
+
+
+def test_the_reward_scores_a_smoothed_bake_and_episodes_start_from_its_exact_states(two_clips):
+    from trainer.reference import ReferenceBank, smoothed_states
+
+    humanoid = default_humanoid()
+    model = humanoid.compile()
+    layout = QposLayout.of(humanoid, model)
+    clips = ClipSet(("a",), two_clips.root_pos_m[:1], two_clips.local_quat_wxyz[:1])
+    q, v = reference_qpos_qvel(model, layout, clips.root_pos_m[0], clips.local_quat_wxyz[0], 30)
+    hinges = [a for n, a in layout.qpos_adr.items() if layout.kind[n] == "hinge"]
+    assert len(hinges) >= 4
+    jittery = q.copy()
+    jittery[:, hinges] += 0.05 * np.random.default_rng(0).standard_normal((len(q), len(hinges)))
+    sq, sv = smoothed_states(model, layout, jittery, 1.0)
+    assert sq.shape == q.shape and sv.shape == v.shape
+    # the jitter's velocities are mostly gone, the motion is kept
+    _, jv = reference_qpos_qvel(model, layout, *qpos_to_pose(layout, jittery), 30)
+    dofs = [layout.qvel_adr[n] for n in layout.kind if layout.kind[n] == "hinge"]
+    assert (np.abs(sv[:, dofs] - v[:, dofs]).mean()
+            < 0.4 * np.abs(jv[:, dofs] - v[:, dofs]).mean())
+    assert (np.abs(sq[:, hinges] - q[:, hinges]).mean()
+            < 0.7 * np.abs(jittery[:, hinges] - q[:, hinges]).mean())
+    assert np.linalg.norm(sq[:, :3] - q[:, :3], axis=1).mean() < 0.005
+    bank = ReferenceBank.build(clips, model, layout, None, ([jittery], [v]), ([sq], [sv]))
+    np.testing.assert_array_equal(bank.qpos, jittery)
+    plain = ReferenceBank.build(clips, model, layout, None, ([sq], [sv]))
+    np.testing.assert_array_equal(bank.features.local_quat_wxyz, plain.features.local_quat_wxyz)
