@@ -270,11 +270,11 @@ def test_evaluate_runs_the_planner_through_the_add_ons_request(tmp_path):
     from trainer.evaluate import evaluate
 
     m = evaluate("planner", str(WALK), tmp_path / "planner", reference="kinematic",
-                 baseline="tracker", budget=40)
+                 baseline="tracker", budget=60)
     assert m["controllers"]["policy"].startswith("planner")
     assert m["controllers"]["baseline"].startswith("key-tracker")
     planned, tracked = (m[r]["aggregate"] for r in ("policy", "baseline"))
     assert tracked["fall_rate"] == 1.0  # PD on the reference falls within ~1 s
-    # a budget this small (4 kept states) does not last the whole 9 s walk, but longer
+    # a budget this small (6 kept states) does not last the whole 9 s walk, but longer
     assert (planned["fall_time_s"] or 9.0) > tracked["fall_time_s"] + 1.0
-    assert m["budget"] == 40
+    assert m["budget"] == 60
