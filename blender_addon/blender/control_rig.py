@@ -109,35 +109,75 @@ def evaluated_samples(scene, obj, action, slot, frames: np.ndarray, rest: Armatu
                        object_matrices(obj, action_io.curve_map(action, slot), frames))
 
 
-def _depth(pb) -> int:
-    d = 0
-    while pb.parent is not None:
-        pb, d = pb.parent, d + 1
-    return d
+def _follows_rigidly(pb) -> bool:
+    """Whether the bone turns and moves exactly with its parent: no constraints and rotation
+    inherited (the scale modes differ only for scaled parents; the solver scales nothing)."""
+    return not len(pb.constraints) and pb.bone.use_inherit_rotation
+
+
+def _stages(pairs, grouped: bool = True) -> tuple[list[list], dict]:
+    """Controls grouped so each group is set with one evaluation: a control whose parent chain
+    up to a solved control is plain parenting joins that control's group (it is set relative
+    to the ancestor's old matrix, see ``_turned_controls``); one that hangs on its ancestor
+    through constrained bones comes a group later, once the ancestor is evaluated.
+    ``grouped=False``: every control a group after its ancestor (one evaluation per level of
+    the controls' hierarchy, for comparison)."""
+    solved = {pb.name: pb for _, pb in pairs}
+    ancestor, stage = {}, {}
+
+    def stage_of(pb) -> int:
+        if pb.name in stage:
+            return stage[pb.name]
+        up, rigid = pb.parent, grouped and _follows_rigidly(pb)
+        while up is not None and up.name not in solved:
+            rigid = rigid and _follows_rigidly(up)
+            up = up.parent
+        ancestor[pb.name] = up.name if up is not None and rigid else None
+        stage[pb.name] = 0 if up is None else stage_of(up) + (0 if rigid else 1)
+        return stage[pb.name]
+
+    groups: dict[int, list] = {}
+    for j, pb in pairs:
+        groups.setdefault(stage_of(pb), []).append((j, pb))
+    return [groups[k] for k in sorted(groups)], ancestor
+
+
+def _turned_controls(group, ancestor: dict, target_mats: dict, i: int, pose: np.ndarray) -> None:
+    """A group's controls turned by what their target bones miss, at once: a control's new
+    matrix is given relative to its ancestor's old one (Blender sets ``matrix`` against the
+    last evaluated parent), so a child that moves with its ancestor is not turned twice."""
+    old = {pb.name: np.array(pb.matrix) for _, pb in group}
+    new = {pb.name: corrected_control(target_mats[j][i][:3, :3], pose[j], old[pb.name])
+           for j, pb in group}
+    for _, pb in group:
+        m = new[pb.name]
+        anc = ancestor[pb.name]
+        if anc is not None:  # undo the ancestor's move: the child follows it in the update
+            m = old[anc] @ np.linalg.solve(new[anc], m)
+        pb.matrix = _matrix(m)
 
 
 def solve_controls(scene, obj, action, slot, rig: ControlRig, rest: ArmatureRest,
-                   target_mats: dict, hips: int, frames: np.ndarray
+                   target_mats: dict, hips: int, frames: np.ndarray, grouped: bool = True
                    ) -> tuple[dict[str, np.ndarray], float, float]:
     """Control poses that make the rig's target bones (``rig.bones``) take ``target_mats``
-    ({bone index: [T, 4, 4]} armature space), frame by frame from the previous frame's solution.
-    Each pass turns the controls top-down, one hierarchy level at a time (a child is corrected
-    after its parent moved), then moves the root control onto the hips' target.
+    ({bone index: [T, 4, 4]} armature space), frame by frame from the action's pose there.
+    Each pass turns the controls by what their target bones miss, a group at a time (one
+    evaluation each, see ``_stages``), the root control moved onto the hips' target with the
+    last group; passes repeat until both hold.
 
     Returns ({control: its matrix_basis [T, 4, 4]}, the worst rotation error left (degrees),
     the worst hips offset left (rig units)). Every other control takes ``action``'s value at
     each of ``frames``; limbs are switched to FK; pose, frame and action are restored after."""
     index = {n: i for i, n in enumerate(rest.names)}
     pairs = [(index[b], obj.pose.bones[c]) for b, c in rig.controls.items()]
-    levels: dict[int, list] = {}
-    for j, pb in pairs:
-        levels.setdefault(_depth(pb), []).append((j, pb))
+    stages, ancestor = _stages(pairs, grouped)
+    js = [j for j, _ in pairs]
     root = obj.pose.bones[rig.root_control]
     controls = [pb for _, pb in pairs] + [root]
     t = len(next(iter(target_mats.values())))
     out = {pb.name: np.empty((t, 4, 4)) for pb in controls}
     worst_deg, worst_pos = 0.0, 0.0
-    warm: dict = {}  # the previous frame's solution: the next frame starts from it
     ident = getattr(slot, "identifier", None)
     with _evaluating(scene, obj, action, slot):
         for i in range(t):
@@ -146,41 +186,34 @@ def solve_controls(scene, obj, action, slot, rig: ControlRig, rest: ArmatureRest
             action_io.assign(obj, action, ident)
             _frame_set(scene, frames[i])
             obj.animation_data.action = None
-            for name in rig.fk_switches:
-                obj.pose.bones[name][FK_SWITCH_PROPERTY] = 1.0
-            for pb, basis in warm.items():
-                pb.matrix_basis = basis
-            _update(scene, obj)
-            for _ in range(SOLVE_PASSES):
-                for depth in sorted(levels):
-                    pose = _pose_matrices(obj)
-                    for j, pb in levels[depth]:
-                        pb.matrix = _matrix(corrected_control(target_mats[j][i][:3, :3], pose[j],
-                                                              np.array(pb.matrix)))
-                    _update(scene, obj)
-                miss = target_mats[hips][i][:3, 3] - _pose_matrices(obj)[hips, :3, 3]
-                m = np.array(root.matrix)
-                m[:3, 3] += miss
-                root.matrix = _matrix(m)
+            if _switched_to_fk(obj, rig.fk_switches):
                 _update(scene, obj)
-                pose = _pose_matrices(obj)
-                err = max(float(rotation_errors_deg(pose[j], target_mats[j][i])) for j, _ in pairs)
+            pose = _pose_matrices(obj)
+            for _ in range(SOLVE_PASSES):
+                for n, group in enumerate(stages):
+                    _turned_controls(group, ancestor, target_mats, i, pose)
+                    if n == len(stages) - 1:  # the last group moves no hips: one evaluation
+                        _moved_onto(root, target_mats[hips][i][:3, 3] - pose[hips, :3, 3])
+                    _update(scene, obj)
+                    pose = _pose_matrices(obj)
+                err = float(rotation_errors_deg(pose[js], np.stack([target_mats[j][i]
+                                                                     for j in js])).max())
                 miss = target_mats[hips][i][:3, 3] - pose[hips, :3, 3]
                 if err < SOLVE_TOLERANCE_DEG and np.abs(miss).max() < SOLVE_TOLERANCE_POS:
                     break
             worst_deg, worst_pos = max(worst_deg, err), max(worst_pos, float(np.abs(miss).max()))
             for pb in controls:
                 out[pb.name][i] = np.array(pb.matrix_basis)
-            warm = {pb: pb.matrix_basis.copy() for _, pb in pairs}
     return out, worst_deg, worst_pos
 
 
-def control_writes(scene, obj, action, slot, controls, mapped, keep, out, basis, hips_loc
-                   ) -> list[tuple[str, str, np.ndarray]]:
+def control_writes(scene, obj, action, slot, controls, mapped, keep, out, basis, hips_loc,
+                   grouped: bool = True) -> list[tuple[str, str, np.ndarray]]:
     """(data path, group, values [T, k]) for a control rig's controls that make its target
     bones take the motion ``basis``/``hips_loc`` (``bake_logic.pose_from_canonical``) at
     ``out`` frames: the FK controls' rotations, the root control's location, the limbs
-    switched to FK. Raises ``ControlRigError`` when the controls cannot reach it."""
+    switched to FK (``grouped``: see ``_stages``). Raises ``ControlRigError`` when the controls
+    cannot reach it."""
     loc = np.array(keep.loc, copy=True)
     loc[:, mapped.hips_bone] = hips_loc
     rot, pos = armature_globals(mapped.src, basis, loc)
@@ -190,7 +223,7 @@ def control_writes(scene, obj, action, slot, controls, mapped, keep, out, basis,
         m[:, :3, :3], m[:, :3, 3], m[:, 3, 3] = matrix_from_quat(rot[:, j]), pos[:, j], 1.0
         targets[j] = m
     solved, err_deg, err_pos = solve_controls(scene, obj, action, slot, controls, mapped.rest,
-                                              targets, mapped.hips_bone, out)
+                                              targets, mapped.hips_bone, out, grouped)
     err_m = err_pos * mapped.src.unit_scale_m
     if err_deg > CONTROL_TOLERANCE_DEG or err_m > CONTROL_TOLERANCE_M:
         raise ControlRigError(f"the {controls.kind} controls of {obj.name} cannot reproduce the "
@@ -207,6 +240,23 @@ def control_writes(scene, obj, action, slot, controls, mapped, keep, out, basis,
         writes.append((bone_path(name, f'["{FK_SWITCH_PROPERTY}"]'), name,
                        np.ones((len(out), 1))))
     return writes
+
+
+def _switched_to_fk(obj, switches) -> bool:
+    """Set the limbs' IK/FK switches to FK; whether any was not already."""
+    changed = False
+    for name in switches:
+        pb = obj.pose.bones[name]
+        changed |= pb.get(FK_SWITCH_PROPERTY) != 1.0
+        pb[FK_SWITCH_PROPERTY] = 1.0
+    return changed
+
+
+def _moved_onto(pb, offset: np.ndarray) -> None:
+    """``pb`` moved by ``offset`` (armature space)."""
+    m = np.array(pb.matrix)
+    m[:3, 3] += offset
+    pb.matrix = _matrix(m)
 
 
 def _update(scene, obj) -> None:

@@ -17,6 +17,7 @@ from blender_addon.blender.control_rig import control_rig, evaluated_samples
 from blender_addon.blender.rig_read import armature_rest, bone_matrices
 from blender_addon.core.retarget import rotation_error_deg
 from blender_addon.core.rig_names import PRESETS
+from blender_addon.core.skeleton import JOINT_INDEX
 
 
 def _canonical(rig, action, frames, keys_action, key_frames):
@@ -66,6 +67,27 @@ def test_a_bake_writes_the_fk_controls_and_plays_back_the_motion():
             org = "ORG-" + deform[len("DEF-"):]
             worst = max(worst, float(np.linalg.norm(m[idx[deform], :3, 3] - m[idx[org], :3, 3])))
     assert worst < 1e-3
+
+
+def test_a_leg_keyed_in_ik_is_read_as_it_evaluates_and_written_in_fk():
+    rig, _, frames = rigify_rig(seconds=2)
+    source = rig.animation_data.action
+    path = 'pose.bones["thigh_parent.L"]["IK_FK"]'
+    switch = next(fc for fc in curves_of(rig) if fc.data_path == path)
+    for k in switch.keyframe_points:
+        k.co.y = 0.0  # IK: the leg follows its IK controls, left at rest
+    switch.update()
+    res = bake(bpy.context.scene, rig, BakeOptions(policy="tracker"))
+    written = next(fc for fc in curves_of(rig) if fc.data_path == path)
+    assert {k.co.y for k in written.keyframe_points} == {1.0}
+    root, local = _canonical(rig, rig.animation_data.action, res.frame_numbers, source, frames)
+    assert rotation_error_deg(local, res.local_quat_wxyz).max() < 0.1
+    assert np.abs(root - res.root_pos_m).max() < 1e-3
+    # the keys were read from the IK leg: its knee is straighter than the FK-keyed right's
+    keys_root, keys_local = _canonical(rig, source, frames, source, frames)
+    knee = [JOINT_INDEX["LowerLeg_L"], JOINT_INDEX["LowerLeg_R"]]
+    bend = rotation_error_deg(keys_local[:, knee], np.array([1.0, 0, 0, 0])).mean(axis=0)
+    assert bend[0] < bend[1]
 
 
 def test_a_bake_onto_the_deform_bones_keys_them_and_says_so():
