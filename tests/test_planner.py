@@ -58,8 +58,11 @@ def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threa
 
 @pytest.mark.parametrize("config, push_n", [
     (PlannerConfig(samples=30, key_retries=0), 0.0),
-    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0), 0.0),
-    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0), 900.0),  # and dead ends
+    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0, key_far_retries=0), 0.0),
+    # every key missed "far" too: 1 + 2 replans each
+    (PlannerConfig(samples=30, key_retries=1, key_tolerance_m=0.0, key_far_m=0.0), 0.0),
+    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0, key_far_retries=0),
+     900.0),  # and dead ends
 ])
 def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s, config,
                                                                                push_n):
@@ -89,7 +92,9 @@ def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls
                                       plan.ctrl[None], control_spec=spec)
     replayed = state[0, planner.substeps - 1::planner.substeps, 1:1 + planner.model.nq]
     assert plan.ctrl.shape[0] == steps * planner.substeps
-    assert plan.stats.key_retries == 2 * config.key_retries  # tolerance 0: both keys, each time
+    far = config.key_far_retries if config.key_far_m == 0.0 else 0
+    # tolerance 0: both keys, each time
+    assert plan.stats.key_retries == 2 * (config.key_retries + far) * (config.key_retries > 0)
     assert (plan.stats.backtracks > 0) == (push_n > 0)
     np.testing.assert_array_equal(replayed, plan.qpos[1:])
 

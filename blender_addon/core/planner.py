@@ -81,6 +81,10 @@ class PlannerConfig:
     from the previous key, up to ``key_retries`` times; the best attempt is kept."""
     key_retries: int = 2
     """Replans per key (0: none); each costs the key interval's planning again."""
+    key_far_m: float = 0.15
+    key_far_retries: int = 2
+    """Further replans for a key whose best attempt still misses it by more than
+    ``key_far_m``: the worst misses (a run out of step) are most of the mean."""
     spike_factor: float = 4.0
     """A segment costing more than this × the median of the last 10 is redone with 2× samples."""
     offset_ramp_steps: int = 1
@@ -377,7 +381,9 @@ class _KeyRetries:
         if best is None or miss < best[0]:
             self.best[k] = best = (miss, beams[start + 1:])
         tries = self.tries.get(k, 0)
-        if miss > self.config.key_tolerance_m and tries < self.config.key_retries:
+        c = self.config
+        allowed = c.key_retries + (c.key_far_retries if best[0] > c.key_far_m else 0)
+        if miss > c.key_tolerance_m and tries < allowed:
             self.tries[k] = tries + 1
             stats.key_retries += 1
             del beams[start + 1:]
