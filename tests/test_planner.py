@@ -174,3 +174,33 @@ def test_the_request_plans_by_default_on_the_learned_reference(walk_2s):
     assert tuned.report.to_dict()["planner"]["key_retries"] == 0
     costs = report["planner"]["cost_per_key"]
     assert len(costs) == len(report["keys"]) - 1 and all(0.0 <= c < 1e4 for c in costs)
+
+
+def test_a_partial_key_aims_only_at_the_joints_it_sets(walk_2s):
+    from blender_addon.core.features import reference_qpos_qvel
+    from blender_addon.core.planner_cost import reference_readings
+    from blender_addon.core.skeleton import JOINT_INDEX
+
+    _, reference = walk_2s
+    planner = SamplingPlanner(default_humanoid(), PlannerConfig(samples=30))
+    qpos, qvel = reference_qpos_qvel(planner.model, planner.layout, reference.root_pos_m[:3],
+                                     reference.local_quat_wxyz[:3], CONTROL_HZ)
+    ref = reference_readings(planner.model, qpos, qvel)
+    bent = qpos.copy()
+    bent[:, planner.layout.qpos_adr["LowerLeg_L"]] += 0.3
+    sim = reference_readings(planner.model, bent, qvel)
+    at_key = np.array([False, False, True])
+    every = np.ones((3, len(JOINT_INDEX)), dtype=bool)
+    no_knee = every.copy()
+    no_knee[:, JOINT_INDEX["LowerLeg_L"]] = False
+    between = planner.cost(sim, ref, np.zeros(3, dtype=bool))
+    full = planner.cost(sim, ref, at_key, every)
+    assert full[2] > between[2]  # a full key pulls the knee back
+    assert planner.cost(sim, ref, at_key, no_knee)[2] == pytest.approx(between[2], rel=1e-12)
+    np.testing.assert_allclose(planner.cost(sim, ref, at_key), full, rtol=1e-12)
+    no_hips = every.copy()
+    no_hips[:, 0] = False  # a key that does not set the hips does not aim the root
+    moved = qpos.copy()
+    moved[:, planner.layout.qpos_adr["Hips"]] += 0.2
+    far = reference_readings(planner.model, moved, qvel)
+    assert planner.cost(far, ref, at_key, no_hips)[2] < planner.cost(far, ref, at_key, every)[2]

@@ -47,8 +47,8 @@ from .control_rig import (
     driven_bones,
     evaluated_samples,
 )  # fmt: skip
-from .report_text import kinematic_summary, physics_summary
-from .rig_read import armature_rest, bone_path, key_frames, pose_samples
+from .report_text import kinematic_summary, partial_key_lines, physics_summary
+from .rig_read import armature_rest, bone_path, key_frames, keyed_joints, pose_samples
 from .rotation_modes import channels_from_quat, rotation_property
 
 
@@ -133,10 +133,10 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
                         "whose controls are unknown here; bake onto the deform bones instead")
     if controls is not None:
         bones, hips = dict(controls.bones), controls.bones["Hips"]
-    frames, samples = _read_keys(scene, obj, source, src_slot, rest, bones, hips, driven,
-                                 options.frame_range)
+    frames, samples, joint_set = _read_keys(scene, obj, source, src_slot, rest, bones, hips,
+                                            driven, options.frame_range)
     mapped = map_rig(rest, samples, bones, preset, scene.unit_settings.scale_length)
-    keys = keyframes_from_samples(mapped, samples, fps)
+    keys = keyframes_from_samples(mapped, samples, fps, joint_set)
     t_read = time.perf_counter() - t0
     result, summary, policy = yield from _motion(options, keys, frames, fps,
                                                  mapped.rig_map.axes_quat_wxyz)
@@ -171,7 +171,8 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
 
 
 def _read_keys(scene, obj, source, src_slot, rest, bones, hips, driven, frame_range):
-    """The key frames (at least two) and the rig's pose at them."""
+    """The key frames (at least two), the rig's pose at them and which joints each sets (None
+    on a control rig: its keys are on controls, so every key sets every joint)."""
     found = action_key_frames(source, src_slot) if driven else key_frames(
         obj, source, src_slot, list(bones.values()), hips)
     frames = keys_in_range(found, frame_range)
@@ -179,9 +180,10 @@ def _read_keys(scene, obj, source, src_slot, rest, bones, hips, driven, frame_ra
         raise BakeError(f"need at least 2 keys on the mapped bones of {obj.name} "
                         f"(action {source.name}), found {len(frames)}"
                         + (f" at frame {frames[0]:g}" if len(frames) else ""))
-    samples = (evaluated_samples(scene, obj, source, src_slot, frames, rest) if driven else
-               pose_samples(obj, source, src_slot, frames, rest))
-    return frames, samples
+    if driven:
+        return frames, evaluated_samples(scene, obj, source, src_slot, frames, rest), None
+    return (frames, pose_samples(obj, source, src_slot, frames, rest),
+            keyed_joints(obj, source, src_slot, bones, frames))
 
 
 def _written_onto(controls, driven: bool) -> str:
@@ -193,16 +195,17 @@ def _written_onto(controls, driven: bool) -> str:
 def _motion(options: BakeOptions, keys, frames: np.ndarray, fps: float, axes_quat_wxyz):
     """The motion between the keys (the kinematic preview, or a physics run yielding its
     progress); returns (result with ``clip``, report summary, controller name)."""
+    partial = partial_key_lines(frames, keys.joint_set) if keys.partial else []
     if options.mode == MODE_KINEMATIC:
         model = load_kinematic_model(options.kinematic_model)
         result = model.inbetween(keys, out_fps=float(CONTROL_HZ))
         summary = kinematic_summary(model.name, result.model_time_s, result.warnings, frames)
-        return result, summary, model.name
+        return result, summary | {"partial_keys": partial}, model.name
     result = yield from _simulate(physics_request(options, keys, frames, fps, axes_quat_wxyz))
     rep = result.report.to_dict()
     summary = physics_summary(rep, float(frames[0]), fps, rep["reference"], rep["observation"],
                               rep["warnings"])
-    return result, summary, rep["policy"]
+    return result, summary | {"partial_keys": partial}, rep["policy"]
 
 
 def _simulate(request):

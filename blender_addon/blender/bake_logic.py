@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..core.clip import _planted_foot
-from ..core.keyframes import Keyframes
+from ..core.keyframes import Keyframes, partial_keys
 from ..core.retarget import RigMap, SourceSkeleton, build_rig_map, from_canonical, to_canonical
 from ..core.rig_names import (
     CALIBRATION_POSES,
@@ -115,10 +115,14 @@ def canonical_pose(mapped: MappedRig, samples: PoseSamples) -> tuple[np.ndarray,
     return to_canonical(mapped.rig_map, *to_world(samples.object_matrices, rot, pos))
 
 
-def keyframes_from_samples(mapped: MappedRig, keys: PoseSamples, fps: float) -> Keyframes:
-    """The keys as canonical ``Keyframes``, times from the first key (raises KeyframeError)."""
+def keyframes_from_samples(mapped: MappedRig, keys: PoseSamples, fps: float,
+                           joint_set: np.ndarray | None = None) -> Keyframes:
+    """The keys as canonical ``Keyframes``, times from the first key (raises KeyframeError);
+    ``joint_set`` [K, J]: which joints each key sets (``partial_keys`` fills the rest)."""
     root, local = canonical_pose(mapped, keys)
     times = (np.asarray(keys.frames, dtype=np.float64) - keys.frames[0]) / fps
+    if joint_set is not None and not np.all(joint_set):
+        return partial_keys(times, root, local, mapped.rig_map.skeleton, joint_set)
     return Keyframes(times, root, local, mapped.rig_map.skeleton)
 
 

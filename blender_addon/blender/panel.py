@@ -45,11 +45,13 @@ def current_bones(obj) -> dict[str, str]:
     return table if table else detection(obj).bones
 
 
-def keys_summary(obj, scene) -> tuple[KeySpacing, list[str]] | None:
-    """Keys on the mapped bones of the action holding the keys and the spacing warnings for the
-    chosen mode (and reference); None without an action."""
+def keys_summary(obj, scene) -> tuple[KeySpacing, list[str], list[str]] | None:
+    """Keys on the mapped bones of the action holding the keys, the spacing warnings for the
+    chosen mode (and reference) and a line per partial key; None without an action."""
     from .bake import slot_for, source_action
-    from .rig_read import key_frames
+    from .control_rig import driven_bones
+    from .report_text import partial_key_lines
+    from .rig_read import key_frames, keyed_joints
 
     ad = obj.animation_data
     if ad is None or ad.action is None:
@@ -62,9 +64,13 @@ def keys_summary(obj, scene) -> tuple[KeySpacing, list[str]] | None:
     frames = key_frames(obj, source, slot, names, bones.get("Hips", ""))
     fps = scene.render.fps / scene.render.fps_base
     mode = MODE_KINEMATIC if settings.mode == "KINEMATIC" else MODE_PHYSICS
-    return spacing_checks(frames, fps, mode, shown_reference(settings),
-                          tuple(settings.policy_key_interval),
-                          trained=settings.policy_mode != "PLANNER")
+    info, warnings = spacing_checks(frames, fps, mode, shown_reference(settings),
+                                    tuple(settings.policy_key_interval),
+                                    trained=settings.policy_mode != "PLANNER")
+    present = {j: b for j, b in bones.items() if b in obj.pose.bones}
+    partial = [] if driven_bones(obj, present) else partial_key_lines(  # as the bake reads
+        frames, keyed_joints(obj, source, slot, present, frames))
+    return info, warnings, partial
 
 
 class _Sub:
@@ -101,7 +107,7 @@ class PIB_PT_main(_Sub, bpy.types.Panel):
         else:
             box = layout.box()
             try:
-                info, warnings = keys_summary(obj, context.scene)
+                info, warnings, partial = keys_summary(obj, context.scene)
             except ValueError as exc:  # a rig the mapping cannot read
                 box.alert = True
                 box.label(text=" ".join(str(exc).split()), icon="ERROR")
@@ -109,6 +115,8 @@ class PIB_PT_main(_Sub, bpy.types.Panel):
                 box.label(text=f"{info.count} keys, frames {info.first:g}–{info.last:g}",
                           icon="KEYFRAME")
                 box.label(text=f"every {info.mean_interval_s:.2f} s on average")
+                for text in partial:  # the other joints follow the keys around it
+                    box.label(text=text, icon="DECORATE_KEYFRAME")
                 for text in warnings:
                     row = box.row()
                     row.alert = True

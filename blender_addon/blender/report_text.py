@@ -173,3 +173,19 @@ def _wrapped(texts: list[str], width: int) -> list[str]:
     for t in texts:
         out += textwrap.wrap(t, max(width, 20)) or [""]
     return out
+
+
+def partial_key_lines(frames, joint_set, most: int = 4) -> list[str]:
+    """One line per key that sets only some joints (``joint_set`` [K, J] bool), at most
+    ``most`` and a count of the rest."""
+    from ..core.skeleton import JOINT_NAMES
+
+    partial = [k for k in range(len(frames)) if not all(joint_set[k])]
+    lines = []
+    for k in partial[:most]:
+        names = [JOINT_NAMES[j] for j in range(len(JOINT_NAMES)) if joint_set[k][j]]
+        lines.append(f"frame {frames[k]:g} keys {', '.join(names) or 'no joint'} only")
+    if len(partial) > most:
+        lines.append(f"and {len(partial) - most} more partial keys")
+    return lines
+

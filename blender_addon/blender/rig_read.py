@@ -56,6 +56,28 @@ def _evaluate(fcs: dict, path: str, width: int, frames: np.ndarray, default) -> 
     return out
 
 
+def keyed_joints(obj, action, slot, bones: dict[str, str], frames: np.ndarray) -> np.ndarray:
+    """[K, J] bool: which canonical joints (``bones``: joint -> bone) hold a key at each of
+    ``frames`` (a rotation key; the hips also a location key). A joint no bone maps counts as
+    set everywhere."""
+    from ..core.skeleton import JOINT_NAMES
+
+    fcs = action_io.curve_map(action, slot)
+    frames = np.round(np.asarray(frames, dtype=np.float64), 3)
+    out = np.ones((len(frames), len(JOINT_NAMES)), dtype=bool)
+    for j, joint in enumerate(JOINT_NAMES):
+        name = bones.get(joint)
+        if name is None:
+            continue
+        paths = {bone_path(name, rotation_property(obj.pose.bones[name].rotation_mode))}
+        if j == 0:
+            paths.add(bone_path(name, "location"))
+        found = [action_io.key_frames(fc) for (path, _), fc in fcs.items() if path in paths]
+        have = np.unique(np.round(np.concatenate(found), 3)) if found else np.empty(0)
+        out[:, j] = np.isin(frames, have)
+    return out
+
+
 def key_frames(obj, action, slot, bones: list[str], hips: str) -> np.ndarray:
     """Sorted frames holding a key on the rotation of ``bones`` or the location of ``hips``."""
     fcs = action_io.curve_map(action, slot)

@@ -114,7 +114,7 @@ def _on_humanoid(keys: Keyframes, humanoid: HumanoidModel, t0: float) -> Keyfram
     """Keys on the humanoid's skeleton (root scaled by leg length), times from ``t0``."""
     clip = CanonicalClip(keys.root_pos_m, keys.local_quat_wxyz, 1.0, keys.skeleton)
     return Keyframes(keys.times_s - t0, clip.on_skeleton(humanoid.skeleton).root_pos_m,
-                     keys.local_quat_wxyz, humanoid.skeleton)
+                     keys.local_quat_wxyz, humanoid.skeleton, keys.joint_set)
 
 
 def _start_state(sim: BatchSim, keys: Keyframes) -> tuple[np.ndarray, np.ndarray]:
@@ -258,10 +258,12 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
     root, rot = run.motion.interpolate(times)
     ref_qpos, ref_qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
     key_steps = np.round(run.sim_keys.times_s[1:] * CONTROL_HZ).astype(int) - 1
+    planned = (key_steps >= 0) & (key_steps < steps)
+    joint_set = run.sim_keys.joint_set
     plan = None
     for item in planner.plan(qpos0, qvel0, run.base_ctrl, ref_qpos[1:], ref_qvel[1:],
-                             key_steps[(key_steps >= 0) & (key_steps < steps)],
-                             _push_forces(run), seed):
+                             key_steps[planned], _push_forces(run), seed,
+                             None if joint_set is None else joint_set[1:][planned]):
         if isinstance(item, float):
             yield item
         else:

@@ -23,12 +23,15 @@ class KeyframeError(UserError):
 
 @dataclass(frozen=True)
 class Keyframes:
-    """``times_s`` Shape [K]; ``root_pos_m`` [K, 3]; ``local_quat_wxyz`` [K, J, 4]."""
+    """``times_s`` Shape [K]; ``root_pos_m`` [K, 3]; ``local_quat_wxyz`` [K, J, 4];
+    ``joint_set`` [K, J] bool or None: which joints each key sets (joint 0, the hips, with the
+    root position), the rest filled in by ``partial_keys``; None: every key sets every joint."""
 
     times_s: np.ndarray
     root_pos_m: np.ndarray
     local_quat_wxyz: np.ndarray
     skeleton: Skeleton
+    joint_set: np.ndarray | None = None
 
     def __post_init__(self):
         t = np.asarray(self.times_s, dtype=np.float64)
@@ -48,6 +51,10 @@ class Keyframes:
         norms = np.linalg.norm(self.local_quat_wxyz, axis=-1)
         if np.any(norms < 1e-6):
             raise KeyframeError("keys contain zero-length rotations")
+
+    @property
+    def partial(self) -> bool:
+        return self.joint_set is not None and not bool(np.all(self.joint_set))
 
     @property
     def count(self) -> int:
@@ -77,6 +84,36 @@ class Keyframes:
         root = self.root_pos_m[cur] * (1 - w)[:, None] + self.root_pos_m[nxt] * w[:, None]
         rot = quat_slerp(self.local_quat_wxyz[cur], self.local_quat_wxyz[nxt], w[:, None])
         return root, rot
+
+
+def partial_keys(times_s: np.ndarray, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
+                 skeleton: Skeleton, joint_set: np.ndarray) -> Keyframes:
+    """Keys that set only some joints (``joint_set`` [K, J]); every joint a key leaves unset
+    takes the slerp (the root: linear) between the nearest keys before and after that set it,
+    or the nearest one's value past the first or last; a joint no key sets keeps the values
+    given. The result carries ``joint_set``, so costs and reports can tell set from filled."""
+    t = np.asarray(times_s, dtype=np.float64)
+    root = np.array(root_pos_m, dtype=np.float64, copy=True)
+    rot = quat_normalize(np.array(local_quat_wxyz, dtype=np.float64, copy=True))
+    mask = np.asarray(joint_set, dtype=bool)
+    if mask.shape != rot.shape[:2]:
+        raise KeyframeError(f"joint_set has shape {mask.shape}, the keys {rot.shape[:2]}")
+    for j in range(mask.shape[1]):
+        have = np.nonzero(mask[:, j])[0]
+        if len(have) == 0 or len(have) == len(t):
+            continue
+        sub = Keyframes(t[have], root[have], rot[have][:, [j]], skeleton) if len(have) > 1 \
+            else None
+        for k in np.nonzero(~mask[:, j])[0]:
+            if sub is None:
+                r, q = root[have[0]], rot[have[0], j]
+            else:
+                rr, qq = sub.interpolate(t[k:k + 1])
+                r, q = rr[0], qq[0, 0]
+            rot[k, j] = q
+            if j == 0:
+                root[k] = r
+    return Keyframes(t, root, rot, skeleton, mask)
 
 
 def keys_every(clip: CanonicalClip, interval_s: float = 1.0) -> Keyframes:

@@ -190,19 +190,24 @@ class SamplingPlanner:
 
     def plan(self, qpos0: np.ndarray, qvel0: np.ndarray, base_ctrl: np.ndarray,
              ref_qpos: np.ndarray, ref_qvel: np.ndarray, key_steps: np.ndarray,
-             xfrc: np.ndarray | None = None, seed: int = 0
-             ) -> Iterator[float | PlanResult]:
+             xfrc: np.ndarray | None = None, seed: int = 0,
+             key_joints: np.ndarray | None = None) -> Iterator[float | PlanResult]:
         """``base_ctrl`` [steps, nu]: the reference's PD targets of each control step;
         ``ref_qpos``/``ref_qvel`` [steps, ...]: the reference after each step; ``key_steps``:
         indices of steps ending on a key; ``xfrc`` [steps * substeps, nbody * 6] or None:
-        pushes per physics step. Yields progress, then the result."""
+        pushes per physics step; ``key_joints`` [len(key_steps), J] bool or None: the joints
+        each key sets (partial keys aim only at those). Yields progress, then the result."""
         from mujoco import rollout
 
         steps = len(base_ctrl)
         ref = reference_readings(self.model, ref_qpos, ref_qvel)
         at_key = np.zeros(steps, dtype=bool)
         at_key[np.asarray(key_steps, dtype=int)] = True
-        runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc)
+        joints = None
+        if key_joints is not None:
+            joints = np.ones((steps, np.shape(key_joints)[1]), dtype=bool)
+            joints[np.asarray(key_steps, dtype=int)] = key_joints
+        runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc, joints)
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5A3C]))
         seg = self.config.segment_steps
         bounds = list(range(0, steps, seg)) + [steps]
@@ -243,8 +248,9 @@ class _Runner:
     """One segment's candidates: controls, one rollout call, costs, selection."""
 
     def __init__(self, planner: SamplingPlanner, rollout, base_ctrl, ref: Readings,
-                 at_key: np.ndarray, xfrc):
+                 at_key: np.ndarray, xfrc, key_joints: np.ndarray | None):
         self.p, self.base, self.ref, self.at_key, self.xfrc = planner, base_ctrl, ref, at_key, xfrc
+        self.key_joints = key_joints
         self.nu = planner.actuators.nu
         self.ncontrol = self.nu + (xfrc.shape[1] if xfrc is not None else 0)
         mj = planner._mj
@@ -332,7 +338,8 @@ class _Runner:
         qvel = state[:, ends, 1 + nq:1 + nq + nv]
         sim = Readings(qpos, qvel, sensors[:, ends])
         ref = Readings(self.ref.qpos[s0:s1], self.ref.qvel[s0:s1], self.ref.sensors[s0:s1])
-        step_cost = p.cost(sim, ref, self.at_key[s0:s1])
+        joints = None if self.key_joints is None else self.key_joints[s0:s1]
+        step_cost = p.cost(sim, ref, self.at_key[s0:s1], joints)
         bad = self._blew_up(state, beam.state[parent, 0])
         if bad.all():
             from .sim import SimulationBlowUp

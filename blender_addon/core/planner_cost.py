@@ -120,19 +120,26 @@ class StepCost:
         self.hinge_adr = np.array([layout.qpos_adr[n] for n in hinges])
         self.ball_w = np.array([JOINT_WEIGHT.get(n, 0.2) for n in balls])
         self.hinge_w = np.array([JOINT_WEIGHT.get(n, 0.2) for n in hinges])
+        self.ball_j = np.array([JOINT_NAMES.index(n) for n in balls])
+        self.hinge_j = np.array([JOINT_NAMES.index(n) for n in hinges])
         self.root_adr = layout.qpos_adr["Hips"]
         self.root_vel_adr = layout.qvel_adr["Hips"]
         self.min_hips_m = min_hips_fraction * rest_hips_m
         self.min_head_m = 0.5 * rest_hips_m
 
-    def pose_error(self, sim: Readings, ref: Readings) -> np.ndarray:
-        """Σ_j w_j θ_j² of the joint rotations (not the root)."""
+    def pose_error(self, sim: Readings, ref: Readings, joints: np.ndarray | None = None
+                   ) -> np.ndarray:
+        """Σ_j w_j θ_j² of the joint rotations (not the root); ``joints`` [..., J] bool: only
+        those (a partial key's)."""
         qs = sim.qpos[..., self.ball_adr[:, None] + np.arange(4)]
         qr = ref.qpos[..., self.ball_adr[:, None] + np.arange(4)]
         dot = np.clip(np.abs(np.sum(qs * qr, axis=-1)), 0.0, 1.0)
-        ball = (2.0 * np.arccos(dot)) ** 2 @ self.ball_w
-        hinge = (sim.qpos[..., self.hinge_adr] - ref.qpos[..., self.hinge_adr]) ** 2 @ self.hinge_w
-        return ball + hinge
+        ball = (2.0 * np.arccos(dot)) ** 2
+        hinge = (sim.qpos[..., self.hinge_adr] - ref.qpos[..., self.hinge_adr]) ** 2
+        if joints is None:
+            return ball @ self.ball_w + hinge @ self.hinge_w
+        return (np.sum(ball * self.ball_w * joints[..., self.ball_j], axis=-1)
+                + np.sum(hinge * self.hinge_w * joints[..., self.hinge_j], axis=-1))
 
     def fallen(self, sim: Readings) -> np.ndarray:
         """Bool [...]: a non-foot body touches the floor, or hips or head are too low."""
@@ -170,10 +177,15 @@ class StepCost:
             "fall": w.fall * self.fallen(sim),
         }
 
-    def __call__(self, sim: Readings, ref: Readings, at_key: np.ndarray) -> np.ndarray:
+    def __call__(self, sim: Readings, ref: Readings, at_key: np.ndarray,
+                 key_joints: np.ndarray | None = None) -> np.ndarray:
         """Cost [...] of ``sim`` against ``ref`` (broadcast over leading axes); ``at_key`` bool,
-        broadcastable: which control steps fall on a key."""
+        broadcastable: which control steps fall on a key; ``key_joints`` [..., J] bool or None:
+        the joints each key sets (a partial key's root counts when it sets the hips)."""
         r, w = self.root_adr, self.w
         cost = sum(self.terms(sim, ref).values())
         key_root = np.sum((sim.qpos[..., r:r + 3] - ref.qpos[..., r:r + 3]) ** 2, axis=-1)
-        return cost + at_key * (w.key_root * key_root + w.key_pose * self.pose_error(sim, ref))
+        if key_joints is not None:
+            key_root = key_root * key_joints[..., 0]
+        return cost + at_key * (w.key_root * key_root
+                                + w.key_pose * self.pose_error(sim, ref, key_joints))
