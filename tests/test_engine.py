@@ -31,7 +31,7 @@ def test_keys_every_second_land_on_the_clip_frames(bandai_walk):
     keys = keys_every(bandai_walk.clip, 1.0)
     assert np.allclose(np.diff(keys.times_s), 1.0, atol=1e-3)
     np.testing.assert_allclose(keys.root_pos_m[2], bandai_walk.clip.root_pos_m[60])
-    root, rot = keys.interpolate(keys.times_s)
+    root, rot = keys.sample(keys.times_s)
     np.testing.assert_allclose(root, keys.root_pos_m, atol=1e-9)
 
 

@@ -79,7 +79,7 @@ def test_runner_hits_the_keys_to_1e_12_and_departs_from_slerp_between_them(tiny,
     assert np.array_equal(res.clip.root_pos_m[frames], keys.root_pos_m)
     np.testing.assert_allclose(res.clip.local_quat_wxyz[frames], keys.local_quat_wxyz,
                                rtol=0, atol=1e-12)  # the keys, renormalised
-    root, rot = keys.interpolate(np.arange(res.clip.num_frames) / 30.0)
+    root, rot = keys.sample(np.arange(res.clip.num_frames) / 30.0)
     between = np.setdiff1d(np.arange(res.clip.num_frames), frames)
     _, p_model = forward_kinematics(keys.skeleton, res.clip.root_pos_m, res.clip.local_quat_wxyz)
     _, p_slerp = forward_kinematics(keys.skeleton, root, rot)
@@ -193,7 +193,7 @@ def _errors_vs_mocap(model: KinematicModel, clip) -> tuple[float, float]:
     n = res.clip.num_frames
     _, truth = forward_kinematics(keys.skeleton, clip.root_pos_m[:n], clip.local_quat_wxyz[:n])
     _, pred = forward_kinematics(keys.skeleton, res.clip.root_pos_m, res.clip.local_quat_wxyz)
-    _, slerp = forward_kinematics(keys.skeleton, *keys.interpolate(np.arange(n) / 30.0))
+    _, slerp = forward_kinematics(keys.skeleton, *keys.sample(np.arange(n) / 30.0))
     err = lambda p: float(np.linalg.norm(p - truth, axis=-1).mean())  # noqa: E731
     return err(pred), err(slerp)
 

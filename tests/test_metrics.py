@@ -12,7 +12,7 @@ from blender_addon.core.metrics import motion_metrics
 
 def _slerp_clip(clip, keys):
     t = np.arange(int(round(keys.times_s[-1] * clip.fps)) + 1) / clip.fps
-    root, rot = keys.interpolate(t)
+    root, rot = keys.sample(t)
     return replace(clip, root_pos_m=root, local_quat_wxyz=rot)
 
 

@@ -72,7 +72,7 @@ def run_clip(name, root, rot, fields, interval_s, pushes, push_seed, seed, model
     wall = time.perf_counter() - t0
     sim = res.sim_clip
     n = sim.num_frames
-    slerp_root, slerp_rot = keys.interpolate(np.arange(n) / 30.0)
+    slerp_root, slerp_rot = keys.sample(np.arange(n) / 30.0)
     figures, reward = clip_metrics(humanoid.skeleton, model, layout, key_frames,
                                    sim.root_pos_m, sim.local_quat_wxyz, root[:n], rot[:n],
                                    slerp_root, slerp_rot)

@@ -20,6 +20,33 @@ from .rotations import quat_conj, quat_identity, quat_rotate, quat_slerp
 from .skeleton import JOINT_INDEX, Skeleton
 
 
+def sample_pose(times_s: np.ndarray, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
+                t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A motion sampled at increasing ``times_s`` [N], read at times ``t_s`` [M] (clamped to
+    its span): root positions [M, 3] (linear) and local rotations [M, J, 4] (slerp). The one
+    interpolation of keys, references and clips."""
+    times = np.asarray(times_s, dtype=np.float64)
+    t = np.clip(np.asarray(t_s, dtype=np.float64), times[0], times[-1])
+    if len(times) == 1:
+        return (np.repeat(root_pos_m[:1], len(t), axis=0),
+                np.repeat(local_quat_wxyz[:1], len(t), axis=0))
+    nxt = np.clip(np.searchsorted(times, t, side="right"), 1, len(times) - 1)
+    cur = nxt - 1
+    w = np.clip((t - times[cur]) / (times[nxt] - times[cur]), 0.0, 1.0)
+    root = root_pos_m[cur] * (1 - w)[:, None] + root_pos_m[nxt] * w[:, None]
+    return root, quat_slerp(local_quat_wxyz[cur], local_quat_wxyz[nxt], w[:, None])
+
+
+def root_on_skeleton(root_pos_m: np.ndarray, src: Skeleton, target: Skeleton) -> np.ndarray:
+    """A root path [T, 3] for a character of other proportions: scaled with the leg length, its
+    height measured above the planted ankle, so both characters' soles meet the floor at the
+    same moments."""
+    ratio = target.leg_length_m() / src.leg_length_m()
+    root = root_pos_m * ratio
+    root[:, 2] = target.ankle_height_m() + (root_pos_m[:, 2] - src.ankle_height_m()) * ratio
+    return root
+
+
 @dataclass(frozen=True)
 class CanonicalClip:
     """A dense canonical motion. ``root_pos_m`` Shape [T, 3]; ``local_quat_wxyz`` [T, J, 4]."""
@@ -38,15 +65,13 @@ class CanonicalClip:
     def duration_s(self) -> float:
         return (self.num_frames - 1) / self.fps
 
+    @property
+    def times_s(self) -> np.ndarray:
+        return np.arange(self.num_frames) / self.fps
+
     def sample(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Root positions and local rotations at arbitrary times (linear / slerp)."""
-        f = np.clip(np.asarray(times_s, dtype=np.float64) * self.fps, 0, self.num_frames - 1)
-        i0 = np.floor(f).astype(int)
-        i1 = np.minimum(i0 + 1, self.num_frames - 1)
-        w = f - i0
-        root = self.root_pos_m[i0] * (1 - w)[:, None] + self.root_pos_m[i1] * w[:, None]
-        rot = quat_slerp(self.local_quat_wxyz[i0], self.local_quat_wxyz[i1], w[:, None])
-        return root, rot
+        return sample_pose(self.times_s, self.root_pos_m, self.local_quat_wxyz, times_s)
 
     def resampled(self, fps: float) -> CanonicalClip:
         if abs(fps - self.fps) < 1e-9:
@@ -56,15 +81,10 @@ class CanonicalClip:
         return replace(self, root_pos_m=root, local_quat_wxyz=rot, fps=float(fps))
 
     def on_skeleton(self, target: Skeleton) -> CanonicalClip:
-        """The same motion for a character of other proportions: rotations carry over; the
-        root path scales with the leg length, its height measured above the planted ankle, so
-        the soles of both characters meet the floor at the same moments."""
-        src = self.skeleton
-        ratio = target.leg_length_m() / src.leg_length_m()
-        root = self.root_pos_m * ratio
-        above_ankle = self.root_pos_m[:, 2] - src.ankle_height_m()
-        root[:, 2] = target.ankle_height_m() + above_ankle * ratio
-        return replace(self, root_pos_m=root, skeleton=target)
+        """The same motion for a character of other proportions: rotations carry over, the
+        root path as ``root_on_skeleton``."""
+        return replace(self, root_pos_m=root_on_skeleton(self.root_pos_m, self.skeleton, target),
+                       skeleton=target)
 
 
 @dataclass(frozen=True)

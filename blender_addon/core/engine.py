@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -112,15 +112,13 @@ class _Motion:
 
 def _on_humanoid(keys: Keyframes, humanoid: HumanoidModel, t0: float) -> Keyframes:
     """Keys on the humanoid's skeleton (root scaled by leg length), times from ``t0``."""
-    clip = CanonicalClip(keys.root_pos_m, keys.local_quat_wxyz, 1.0, keys.skeleton)
-    return Keyframes(keys.times_s - t0, clip.on_skeleton(humanoid.skeleton).root_pos_m,
-                     keys.local_quat_wxyz, humanoid.skeleton, keys.joint_set)
+    return replace(keys.on_skeleton(humanoid.skeleton), times_s=keys.times_s - t0)
 
 
 def _start_state(sim: BatchSim, keys: Keyframes) -> tuple[np.ndarray, np.ndarray]:
     """qpos at the first key and qvel from the first key interval's interpolation."""
     dt = 1.0 / CONTROL_HZ
-    root, rot = keys.interpolate(np.array([keys.times_s[0], keys.times_s[0] + dt]))
+    root, rot = keys.sample(np.array([keys.times_s[0], keys.times_s[0] + dt]))
     qpos, qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
     return qpos[0], qvel[0]
 
@@ -142,7 +140,7 @@ def _set_up(keys: Keyframes, controller, humanoid: HumanoidModel, reference: Key
     steps = int(round(sim_keys.duration_s * CONTROL_HZ))
     # PD targets at every step's end, t + 1/30, led (if the controller asks) by the motion's
     # velocity: one grid from 0 to one step past the last holds "before", "at" and "after"
-    grid = sim.actuators.ctrl_from_pose(motion.interpolate(np.arange(steps + 2) / CONTROL_HZ)[1])
+    grid = sim.actuators.ctrl_from_pose(motion.sample(np.arange(steps + 2) / CONTROL_HZ)[1])
     base = lead_targets(grid[1:-1], grid[:-2], grid[2:], 1.0 / CONTROL_HZ,
                         float(getattr(controller, "velocity_lead_s", 0.0)))
     rest_hips = humanoid.skeleton.offsets_m[0, 2]
@@ -203,8 +201,8 @@ def _stepped(run: _Run, controller, assist: float) -> Iterator[float]:
     assist_bw = np.zeros(steps)
     t_now = np.arange(steps) / CONTROL_HZ
     if assist > 0.0:
-        ref_root, ref_rot = run.motion.interpolate(t_now)
-        ref_vel = (run.motion.interpolate(t_now + 1.0 / CONTROL_HZ)[0] - ref_root) * CONTROL_HZ
+        ref_root, ref_rot = run.motion.sample(t_now)
+        ref_vel = (run.motion.sample(t_now + 1.0 / CONTROL_HZ)[0] - ref_root) * CONTROL_HZ
     # the key window at each step's start time; the nudge keeps a step that falls on a key
     # in that key's window despite rounding (t_next - 1/30 can land 1 ulp before it)
     obs_keys = run.obs_keys
@@ -255,7 +253,7 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
     sim, steps = run.sim, run.steps
     qpos0, qvel0 = _start_state(sim, run.motion)
     times = np.arange(steps + 1) / CONTROL_HZ
-    root, rot = run.motion.interpolate(times)
+    root, rot = run.motion.sample(times)
     ref_qpos, ref_qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
     key_steps = np.round(run.sim_keys.times_s[1:] * CONTROL_HZ).astype(int) - 1
     planned = (key_steps >= 0) & (key_steps < steps)

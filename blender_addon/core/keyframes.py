@@ -1,19 +1,20 @@
 """Sparse keyframes: sampled from a clip or given at explicit times, validated, interpolated.
 
-``Keyframes`` hold canonical poses at increasing times. ``interpolate`` is the slerp/linear
-in-between the non-learned controller tracks and the baseline policy sees.
+``Keyframes`` hold canonical poses at increasing times (keys, or a dense reference at every
+frame). ``sample`` is the slerp/linear in-between the non-learned controller tracks and the
+baseline policy sees, the same interpolation as a clip's (``clip.sample_pose``).
 No bpy, mujoco or torch here.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .clip import CanonicalClip
+from .clip import CanonicalClip, root_on_skeleton, sample_pose
 from .errors import UserError
-from .rotations import quat_normalize, quat_slerp
+from .rotations import quat_normalize
 from .skeleton import Skeleton
 
 
@@ -75,15 +76,14 @@ class Keyframes:
         cur = nxt - 1
         return cur, nxt, np.maximum(self.times_s[nxt] - t, 0.0)
 
-    def interpolate(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def sample(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Root positions [N, 3] (linear) and local rotations [N, J, 4] (slerp) at ``t_s``."""
-        t = np.clip(np.asarray(t_s, dtype=np.float64), self.times_s[0], self.times_s[-1])
-        cur, nxt, _ = self.window(t)
-        span = self.times_s[nxt] - self.times_s[cur]
-        w = np.clip((t - self.times_s[cur]) / span, 0.0, 1.0)
-        root = self.root_pos_m[cur] * (1 - w)[:, None] + self.root_pos_m[nxt] * w[:, None]
-        rot = quat_slerp(self.local_quat_wxyz[cur], self.local_quat_wxyz[nxt], w[:, None])
-        return root, rot
+        return sample_pose(self.times_s, self.root_pos_m, self.local_quat_wxyz, t_s)
+
+    def on_skeleton(self, target: Skeleton) -> Keyframes:
+        """The same keys for a character of other proportions (``clip.root_on_skeleton``)."""
+        return replace(self, root_pos_m=root_on_skeleton(self.root_pos_m, self.skeleton, target),
+                       skeleton=target)
 
 
 def partial_keys(times_s: np.ndarray, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
@@ -108,7 +108,7 @@ def partial_keys(times_s: np.ndarray, root_pos_m: np.ndarray, local_quat_wxyz: n
             if sub is None:
                 r, q = root[have[0]], rot[have[0], j]
             else:
-                rr, qq = sub.interpolate(t[k:k + 1])
+                rr, qq = sub.sample(t[k:k + 1])
                 r, q = rr[0], qq[0, 0]
             rot[k, j] = q
             if j == 0:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -264,10 +264,7 @@ class KinematicModel:
             warnings.append(f"key spacing {gaps.min():.2f}–{gaps.max():.2f} s is outside the "
                             f"{lo:g}–{hi:g} s the kinematic model was trained for")
         model_sk = self.spec.skeleton
-        key_clip = CanonicalClip(keys.root_pos_m, keys.local_quat_wxyz, 1.0, keys.skeleton)
-        mkeys = Keyframes(keys.times_s - keys.times_s[0],
-                          key_clip.on_skeleton(model_sk).root_pos_m, keys.local_quat_wxyz,
-                          model_sk)
+        mkeys = replace(keys.on_skeleton(model_sk), times_s=keys.times_s - keys.times_s[0])
         n = int(np.floor(mkeys.duration_s * out_fps + 1e-6)) + 1
         t = np.arange(n) / out_fps
         # gap of each frame: [t_i, t_i+1), the last frame in the last gap
@@ -279,7 +276,7 @@ class KinematicModel:
         tau_g = np.zeros((keys.count - 1, max(int(counts.max()), 1)))
         tau_g[gap, slot] = tau
         rot_res, root_res, contact = self.run(feats, tau_g)
-        base_root, base_rot = mkeys.interpolate(t)
+        base_root, base_rot = mkeys.sample(t)
         root, rot = compose(base_root, base_rot, yaw[gap], root_res[gap, slot],
                             rot_res[gap, slot])
         out = CanonicalClip(root, rot, float(out_fps), model_sk, "kinematic-inbetween")

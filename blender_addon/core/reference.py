@@ -26,7 +26,7 @@ def slerp_reference(keys: Keyframes, fps: float = 30.0) -> Keyframes:
     """The keys' interpolation at every frame from the first key to the last, as keys."""
     frames = int(round(keys.duration_s * fps))
     t = keys.times_s[0] + np.arange(frames + 1) / fps
-    root, rot = keys.interpolate(t)
+    root, rot = keys.sample(t)
     return Keyframes(t, root, rot, keys.skeleton)
 
 

@@ -55,7 +55,7 @@ def test_env_pd_base_and_observation_match_the_engine(cfg):
         obs = env._observations()["policy"].numpy()
         for i in range(env.num_envs):
             keys = _engine_keys(env, i)
-            _, rot = keys.interpolate(np.array([(s + 1) / 30.0]))
+            _, rot = keys.sample(np.array([(s + 1) / 30.0]))
             assert np.allclose(base[i], env.sim.actuators.ctrl_from_pose(rot)[0], atol=1e-9)
             cur, nxt, tta = keys.window(np.array([s / 30.0 + 1e-9]))
             feats = env.feats.take(np.array([i]))
@@ -122,7 +122,7 @@ def test_env_assist_pulls_towards_the_engines_assist_target(cfg):
     env.k[:] = s  # mid-interval for some episodes, at a key for others
     env._apply_assist()
     for i in range(env.num_envs):
-        root, rot = _engine_keys(env, i).interpolate(np.array([s, s + 1]) / 30.0)
+        root, rot = _engine_keys(env, i).sample(np.array([s, s + 1]) / 30.0)
         want = np.concatenate([root[0], rot[0, 0], (root[1] - root[0]) * 30.0])
         assert env.sim.assist_level[i] == env.assist[i]
         assert np.allclose(env.sim.assist_target[i], want, atol=1e-9)

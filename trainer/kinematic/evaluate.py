@@ -1,7 +1,7 @@
 """Evaluation of an exported kinematic model beside slerp on the validation split.
 
 Keys every ``interval`` s on each validation clip; the model runs through the core's runner
-(ONNX Runtime: exactly what ships), slerp is ``Keyframes.interpolate`` of the same keys.
+(ONNX Runtime: exactly what ships), slerp is ``Keyframes.sample`` of the same keys.
 Benchmark metrics on the transition frames of every gap; foot skate and penetration over each
 clip from its first key to its last (for the truth too, as a reference). No torch here.
 """
@@ -54,7 +54,7 @@ def _dense(model: KinematicModel, clip: CanonicalClip, interval_s: float):
     n = int(round(keys.times_s[-1] * clip.fps)) + 1
     t = np.arange(n) / clip.fps
     out = {"truth": (clip.root_pos_m[:n], clip.local_quat_wxyz[:n]),
-           "slerp": keys.interpolate(t)}
+           "slerp": keys.sample(t)}
     res = model.inbetween(keys, out_fps=clip.fps)
     out["model"] = (res.clip.root_pos_m, res.clip.local_quat_wxyz)
     return out, np.round(keys.times_s * clip.fps).astype(int), res.model_time_s
