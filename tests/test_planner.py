@@ -58,11 +58,11 @@ def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threa
 
 @pytest.mark.parametrize("config, push_n", [
     (PlannerConfig(samples=30, key_retries=0), 0.0),
-    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0, key_far_retries=0), 0.0),
+    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0), 0.0),
     # every key missed "far" too: 1 + 2 replans each
-    (PlannerConfig(samples=30, key_retries=1, key_tolerance_m=0.0, key_far_m=0.0), 0.0),
-    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0, key_far_retries=0),
-     900.0),  # and dead ends
+    (PlannerConfig(samples=30, key_retries=1, key_tolerance_m=0.0, key_far_m=0.0,
+                   key_far_retries=2), 0.0),
+    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0), 900.0),  # and dead ends
 ])
 def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s, config,
                                                                                push_n):

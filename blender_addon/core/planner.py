@@ -82,9 +82,11 @@ class PlannerConfig:
     key_retries: int = 2
     """Replans per key (0: none); each costs the key interval's planning again."""
     key_far_m: float = 0.15
-    key_far_retries: int = 2
+    key_far_retries: int = 0
     """Further replans for a key whose best attempt still misses it by more than
-    ``key_far_m``: the worst misses (a run out of step) are most of the mean."""
+    ``key_far_m``. Off by default: 2 of them cut the key error on validation clips (25.8 ->
+    17.3 cm over two seeds) but not on the held-out styles (11.8 -> 12.1 cm, 24 % more physics
+    steps), and a pushed held-out walk fell with them (docs/training-log.md)."""
     spike_factor: float = 4.0
     """A segment costing more than this × the median of the last 10 is redone with 2× samples."""
     offset_ramp_steps: int = 1
