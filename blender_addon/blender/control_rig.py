@@ -33,6 +33,9 @@ SOLVE_TOLERANCE_POS = 1e-5  # rig units
 CONTROL_TOLERANCE_DEG = 0.1
 CONTROL_TOLERANCE_M = 1e-3
 """How far a control rig's bones may end from the motion written onto its controls."""
+SECONDS_PER_FRAME = 0.12
+"""Writing onto Rigify's human rig controls, per output frame (``scripts/bench_control_rig.py``
+on 2 cores): the panel's estimate."""
 
 
 class ControlRigError(UserError):

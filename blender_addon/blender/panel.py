@@ -213,6 +213,12 @@ class PIB_PT_output(_Sub, bpy.types.Panel):
         settings = obj.physics_inbetween
         if "rig_id" in obj.data:  # a generated Rigify rig
             layout.prop(settings, "onto")
+            if settings.onto == "CONTROLS":
+                from .control_rig import SECONDS_PER_FRAME
+
+                frames = 10.0 * context.scene.render.fps / context.scene.render.fps_base
+                layout.label(text=f"writing the controls: about {SECONDS_PER_FRAME * frames:.0f}"
+                                  " s per 10 s of motion", icon="TIME")
         layout.prop(settings, "use_in_place")
         row = layout.row(align=True)
         row.prop(settings, "use_frame_range", text="")

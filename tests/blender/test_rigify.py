@@ -93,7 +93,15 @@ def test_a_leg_keyed_in_ik_is_read_as_it_evaluates_and_written_in_fk():
 def test_a_bake_onto_the_deform_bones_keys_them_and_says_so():
     rig, _, frames = rigify_rig(seconds=2)
     assert "onto" in draw(panel.PIB_PT_output).texts("prop")  # offered on a Rigify rig only
+    render = bpy.context.scene.render
+    rate = render.fps, render.fps_base
+    for fps, seconds in ((24, 29), (30, 36)):  # the written frames follow the scene's rate
+        render.fps, render.fps_base = fps, 1.0
+        line = f"writing the controls: about {seconds} s per 10 s of motion"
+        assert line in draw(panel.PIB_PT_output).texts()
+    render.fps, render.fps_base = rate
     rig.physics_inbetween.onto = "DEFORM"
+    assert not any(t.startswith("writing the controls") for t in draw(panel.PIB_PT_output).texts())
     rig.physics_inbetween.policy_mode = "TRACKER"
     options = props.bake_options(rig.physics_inbetween)
     assert options.onto == "deform"
