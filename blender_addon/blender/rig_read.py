@@ -8,6 +8,8 @@ static parent). Constraints and drivers are not evaluated.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..core.rotations import matrix_from_quat
@@ -56,42 +58,42 @@ def _evaluate(fcs: dict, path: str, width: int, frames: np.ndarray, default) -> 
     return out
 
 
+def _bone_key_frames(obj, action, slot) -> Callable[[str, str], np.ndarray]:
+    """``frames_of(bone, hips)``: the rounded frames holding a key on the bone's rotation (and
+    on its location when it is ``hips``), from one pass over the action's curves."""
+    by_path: dict[str, list[np.ndarray]] = {}
+    for (path, _), fc in action_io.curve_map(action, slot).items():
+        by_path.setdefault(path, []).append(action_io.key_frames(fc))
+
+    def frames_of(name: str, hips: str) -> np.ndarray:
+        paths = [bone_path(name, rotation_property(obj.pose.bones[name].rotation_mode))]
+        if name == hips:
+            paths.append(bone_path(name, "location"))
+        return np.round(np.concatenate([np.empty(0)] + [f for p in paths
+                                                        for f in by_path.get(p, [])]), 3)
+
+    return frames_of
+
+
 def keyed_joints(obj, action, slot, bones: dict[str, str], frames: np.ndarray) -> np.ndarray:
     """[K, J] bool: which canonical joints (``bones``: joint -> bone) hold a key at each of
     ``frames`` (a rotation key; the hips also a location key). A joint no bone maps counts as
     set everywhere."""
     from ..core.skeleton import JOINT_NAMES
 
-    fcs = action_io.curve_map(action, slot)
+    frames_of = _bone_key_frames(obj, action, slot)
     frames = np.round(np.asarray(frames, dtype=np.float64), 3)
     out = np.ones((len(frames), len(JOINT_NAMES)), dtype=bool)
     for j, joint in enumerate(JOINT_NAMES):
-        name = bones.get(joint)
-        if name is None:
-            continue
-        paths = {bone_path(name, rotation_property(obj.pose.bones[name].rotation_mode))}
-        if j == 0:
-            paths.add(bone_path(name, "location"))
-        found = [action_io.key_frames(fc) for (path, _), fc in fcs.items() if path in paths]
-        have = np.unique(np.round(np.concatenate(found), 3)) if found else np.empty(0)
-        out[:, j] = np.isin(frames, have)
+        if joint in bones:
+            out[:, j] = np.isin(frames, frames_of(bones[joint], bones.get("Hips", "")))
     return out
 
 
 def key_frames(obj, action, slot, bones: list[str], hips: str) -> np.ndarray:
     """Sorted frames holding a key on the rotation of ``bones`` or the location of ``hips``."""
-    fcs = action_io.curve_map(action, slot)
-    found = [np.empty(0)]
-    for name in bones:
-        pb = obj.pose.bones[name]
-        paths = [bone_path(name, rotation_property(pb.rotation_mode))]
-        if name == hips:
-            paths.append(bone_path(name, "location"))
-        for (path, _), fc in fcs.items():
-            if path in paths:
-                found.append(action_io.key_frames(fc))
-    frames = np.unique(np.round(np.concatenate(found), 3))
-    return frames
+    frames_of = _bone_key_frames(obj, action, slot)
+    return np.unique(np.concatenate([np.empty(0)] + [frames_of(b, hips) for b in bones]))
 
 
 def object_matrices(obj, fcs: dict, frames: np.ndarray) -> np.ndarray:

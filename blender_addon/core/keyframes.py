@@ -99,20 +99,13 @@ def partial_keys(times_s: np.ndarray, root_pos_m: np.ndarray, local_quat_wxyz: n
     if mask.shape != rot.shape[:2]:
         raise KeyframeError(f"joint_set has shape {mask.shape}, the keys {rot.shape[:2]}")
     for j in range(mask.shape[1]):
-        have = np.nonzero(mask[:, j])[0]
-        if len(have) == 0 or len(have) == len(t):
+        have, unset = mask[:, j], ~mask[:, j]
+        if not have.any() or not unset.any():
             continue
-        sub = Keyframes(t[have], root[have], rot[have][:, [j]], skeleton) if len(have) > 1 \
-            else None
-        for k in np.nonzero(~mask[:, j])[0]:
-            if sub is None:
-                r, q = root[have[0]], rot[have[0], j]
-            else:
-                rr, qq = sub.sample(t[k:k + 1])
-                r, q = rr[0], qq[0, 0]
-            rot[k, j] = q
-            if j == 0:
-                root[k] = r
+        r, q = sample_pose(t[have], root[have], rot[have][:, [j]], t[unset])
+        rot[unset, j] = q[:, 0]
+        if j == 0:
+            root[unset] = r
     return Keyframes(t, root, rot, skeleton, mask)
 
 
