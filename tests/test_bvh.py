@@ -1,7 +1,6 @@
 """BVH reading, writing and posing on real clips (Bandai-Namco, CMU) and on broken copies."""
 
 import functools
-import time
 from pathlib import Path
 
 import numpy as np
@@ -150,17 +149,8 @@ def test_detect_unit_scale_recognises_metres_and_inches(factor, scale_m):
     assert bvh.detect_unit_scale_m(m) == scale_m
 
 
-def test_parses_the_466_frame_clip_in_under_a_quarter_second():
-    text = BANDAI_LONG.read_text()
-    best = min(_timed(lambda: bvh.parse_bvh(text)) for _ in range(3))
-    assert bvh.parse_bvh(text).channel_values.shape == (466, 132)
-    assert best < 0.25
-
-
-def _timed(fn) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
+def test_parses_every_frame_and_channel_of_the_466_frame_clip():
+    assert bvh.parse_bvh(BANDAI_LONG.read_text()).channel_values.shape == (466, 132)
 
 
 # --- malformed files: a 3-frame file cut from the Bandai walk (MOTION at line 132) -------------

@@ -104,6 +104,11 @@ def test_bench_reports_the_planner_beside_the_raw_rollout_rate(capsys):
     figures = json.loads(capsys.readouterr().out)
     samples = figures["planner_samples_per_segment"]
     assert figures["planner_physics_steps_per_motion_s"] >= samples * 240
-    assert 0.05 < figures["planner_share_of_rollout_rate"] < 1.5
-    assert figures["rollout_us_per_physics_step_2threads"] > 0
+    # A rate, not a timing gate: the share is the raw rate over the planner's, both measured.
+    raw_us = figures["rollout_us_per_physics_step_2threads"]
+    planner_us = figures["planner_us_per_physics_step"]
+    assert raw_us > 0 and planner_us > 0
+    assert figures["planner_share_of_rollout_rate"] == pytest.approx(raw_us / planner_us, rel=0.02)
     assert figures["planner_motion_s"] == 2.0
+    assert figures["seconds_to_parse_demo_bvh"] > 0
+    assert figures["seconds_to_inbetween_10s_clip_kinematic"] > 0

@@ -67,12 +67,37 @@ def inbetween_10s_seconds() -> float:
     clip = clip.__class__(clip.root_pos_m[:301], clip.local_quat_wxyz[:301], clip.fps,
                           clip.skeleton, clip.name)
     keys = keys_every(clip, 1.0)
+    return _best_of(lambda: inbetween(keys))
+
+
+def _best_of(fn, trials: int = 3) -> float:
     best = np.inf
-    for _ in range(3):
+    for _ in range(trials):
         t0 = time.perf_counter()
-        inbetween(keys)
+        fn()
         best = min(best, time.perf_counter() - t0)
     return float(best)
+
+
+def bvh_parse_seconds() -> float:
+    from .bvh import parse_bvh
+
+    text = DEMO_CLIP.read_text()
+    return _best_of(lambda: parse_bvh(text))
+
+
+def kinematic_inbetween_10s_seconds() -> float:
+    from .clip import load_bvh_clip
+    from .keyframes import keys_every
+    from .kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
+
+    clip = load_bvh_clip(DEMO_CLIP).clip
+    clip = clip.__class__(clip.root_pos_m[:301], clip.local_quat_wxyz[:301], clip.fps,
+                          clip.skeleton, clip.name)
+    keys = keys_every(clip, 1.0)
+    model = KinematicModel(DEFAULT_KINEMATIC_FILE)
+    model.inbetween(keys)  # the first call pays onnxruntime's warm-up
+    return _best_of(lambda: model.inbetween(keys))
 
 
 def rollout_us_per_step(samples: int, threads: int, trials: int = 3) -> float:
@@ -149,5 +174,7 @@ def run_bench(seconds: float = 2.0, planner_s: float = 10.0) -> dict:
     one, two = (out[f"control_steps_per_s_64chars_{t}threads"] for t in (1, 2))
     out["speedup_64chars_2_vs_1_threads"] = round(two / one, 3)
     out["seconds_to_inbetween_10s_clip_key_tracker"] = round(inbetween_10s_seconds(), 3)
+    out["seconds_to_inbetween_10s_clip_kinematic"] = round(kinematic_inbetween_10s_seconds(), 3)
+    out["seconds_to_parse_demo_bvh"] = round(bvh_parse_seconds(), 3)
     out.update(planner_figures(planner_s))
     return out
