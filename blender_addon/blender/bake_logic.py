@@ -32,6 +32,7 @@ from .rig_logic import (
     decompose,
     posed_height,
     rest_is_standing,
+    rest_shape,
     source_skeleton,
     to_world,
     unit_scale_m,
@@ -74,7 +75,7 @@ def resolve_bones(rest: ArmatureRest, bones: dict[str, str] | None, rig: str = "
     """(preset name, ``{canonical joint: bone}``): the user's table when given (named after the
     preset it equals, else "custom"), otherwise a preset or the automatic mapper."""
     if not bones:
-        return resolve_mapping(rest.names, list(rest.parents), rig)
+        return resolve_mapping(rest.names, list(rest.parents), rig, rest_shape(rest))
     check_mapping(bones, rest.names)
     preset = next((k for k, v in PRESETS.items() if v == bones), "custom")
     return preset, dict(bones)

@@ -12,6 +12,8 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..core.rig_names import PRESETS, RigMappingError, auto_map, detect_preset
 from ..core.skeleton import JOINT_NAMES
 
@@ -27,9 +29,11 @@ class Detection:
     missing: tuple[str, ...]
 
 
-def detect(names: Sequence[str], parents: Sequence[int], rig: str = "auto") -> Detection:
+def detect(names: Sequence[str], parents: Sequence[int], rig: str = "auto",
+           shape: tuple[np.ndarray, np.ndarray] | None = None) -> Detection:
     """The mapping a bake would use, or as much of it as can be found (never raises for an
-    incomplete rig: ``missing`` lists the canonical joints without a bone)."""
+    incomplete rig: ``missing`` lists the canonical joints without a bone); ``shape``: the
+    rest pose's joint and chain-end positions (``core.rig_shape``), for bones names miss."""
     if rig != "auto":
         if rig not in PRESETS:
             raise RigMappingError(f"unknown rig preset {rig!r}; known: auto, {', '.join(PRESETS)}")
@@ -40,7 +44,7 @@ def detect(names: Sequence[str], parents: Sequence[int], rig: str = "auto") -> D
         if preset is not None:
             bones = dict(PRESETS[preset])
         else:  # the automatic mapper, or the preset that names the most bones if it does more
-            bones, preset = auto_map(names, list(parents), check=False), "auto"
+            bones, preset = auto_map(names, list(parents), check=False, shape=shape), "auto"
             present = set(names)
             for name, table in PRESETS.items():
                 found = {j: b for j, b in table.items() if b in present}

@@ -13,6 +13,7 @@ from . import action_io
 from .mapping_logic import absent_bones, detect, preset_from_json, preset_to_json
 from .ops_bake import one_line
 from .props import mapping_dict
+from .rig_read import rest_shape_of
 
 
 def _armature(context):
@@ -50,7 +51,7 @@ class PIB_OT_detect_mapping(_ArmatureOperator):
         bones = obj.data.bones
         index = {b.name: i for i, b in enumerate(bones)}
         parents = [index[b.parent.name] if b.parent else -1 for b in bones]
-        found = detect([b.name for b in bones], parents)
+        found = detect([b.name for b in bones], parents, shape=rest_shape_of(obj))
         fill_mapping(obj.physics_inbetween, found.bones, found.preset)
         if found.missing:
             self.report({"WARNING"}, "no bone found for: " + ", ".join(found.missing))

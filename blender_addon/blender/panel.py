@@ -36,8 +36,14 @@ def _detect_cached(names: tuple[str, ...], parents: tuple[int, ...]) -> Detectio
 def detection(obj) -> Detection:
     bones = obj.data.bones
     index = {b.name: i for i, b in enumerate(bones)}
-    return _detect_cached(tuple(b.name for b in bones),
-                          tuple(index[b.parent.name] if b.parent else -1 for b in bones))
+    names = tuple(b.name for b in bones)
+    parents = tuple(index[b.parent.name] if b.parent else -1 for b in bones)
+    found = _detect_cached(names, parents)
+    if found.missing:  # names leave joints out: the rest pose's shape may find them
+        from .rig_read import rest_shape_of
+
+        found = detect(names, parents, shape=rest_shape_of(obj))
+    return found
 
 
 def current_bones(obj) -> dict[str, str]:

@@ -50,6 +50,16 @@ class ArmatureRest:
     rotation_modes: tuple[str, ...]
 
 
+def rest_shape(rest: ArmatureRest) -> tuple[np.ndarray, np.ndarray]:
+    """Bone heads and chain ends at rest (armature space, Z up) for the mapper's shape."""
+    from ..core.rig_shape import rest_shape_of_bones
+
+    m = np.asarray(rest.rest_matrices, dtype=np.float64)
+    head = m[:, :3, 3]
+    tail = head + m[:, :3, 1] * np.asarray(rest.lengths, dtype=np.float64)[:, None]
+    return rest_shape_of_bones(list(rest.parents), head, tail)
+
+
 def source_skeleton(rest: ArmatureRest) -> SourceSkeleton:
     """The armature in armature space (Z up, rig units) as the core's ``SourceSkeleton``."""
     m = np.asarray(rest.rest_matrices, dtype=np.float64)

@@ -30,6 +30,13 @@ def armature_rest(obj) -> ArmatureRest:
     return ArmatureRest(names, parents, mats, lengths, modes)
 
 
+def rest_shape_of(obj) -> tuple[np.ndarray, np.ndarray]:
+    """The rest pose's joint and chain-end positions, for mapping bones by shape."""
+    from .rig_logic import rest_shape
+
+    return rest_shape(armature_rest(obj))
+
+
 def bone_matrices(bones, prop: str) -> np.ndarray:
     """A 4x4 matrix property of every bone or pose bone, [N, 4, 4] float64."""
     mats = np.empty(len(bones) * 16, dtype=np.float32)

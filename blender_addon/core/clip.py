@@ -16,6 +16,7 @@ import numpy as np
 from .bvh import BvhMotion, detect_unit_scale_m, detect_up_axis, read_bvh
 from .retarget import RigMap, SourceSkeleton, build_rig_map, from_canonical, to_canonical
 from .rig_names import CALIBRATION_POSES, resolve_mapping
+from .rig_shape import rest_shape_z_up
 from .rotations import quat_conj, quat_identity, quat_rotate, quat_slerp
 from .skeleton import JOINT_INDEX, Skeleton
 
@@ -140,7 +141,7 @@ def load_bvh_clip(path: str | Path, rig: str = "auto", up_axis: str | None = Non
     """Read a BVH and map it onto the canonical skeleton (raises BvhError, RigMappingError)."""
     motion = read_bvh(path)
     src = source_skeleton_from_bvh(motion, up_axis, unit_scale_m)
-    preset, bones = resolve_mapping(src.names, list(src.parents), rig)
+    preset, bones = resolve_mapping(src.names, list(src.parents), rig, rest_shape_z_up(src))
     basis = _reference_basis(preset, src.names)
     rot, pos = motion.global_transforms()
     rm = build_rig_map(src, reference_basis_quat_wxyz=basis, preset=preset, bones=bones)

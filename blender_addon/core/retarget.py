@@ -172,7 +172,10 @@ def build_rig_map(src: SourceSkeleton, rig: str = "auto",
     ``ankle_height_m``: the ankle's height above the floor when the foot is planted.
     """
     if bones is None:
-        preset, bones = resolve_mapping(src.names, list(src.parents), rig)
+        from .rig_shape import rest_shape_z_up
+
+        preset, bones = resolve_mapping(src.names, list(src.parents), rig,
+                                        rest_shape_z_up(src))
     idx = {cj: src.index(b) for cj, b in bones.items()}
     n = len(src.names)
     basis = quat_identity((1, n)) if reference_basis_quat_wxyz is None else (

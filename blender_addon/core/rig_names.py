@@ -11,6 +11,8 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
+import numpy as np
+
 from .errors import UserError
 from .skeleton import JOINT_NAMES
 
@@ -147,8 +149,11 @@ def _map_trunk(found: dict[str, int], parents: Sequence[int]) -> None:
             found["Neck"] = path[path.index(found["Chest"]) - 1]
 
 
-def auto_map(names: Sequence[str], parents: Sequence[int], check: bool = True) -> dict[str, str]:
-    """Map an unknown humanoid rig by names of its extremities and its hierarchy.
+def auto_map(names: Sequence[str], parents: Sequence[int], check: bool = True,
+             shape: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, str]:
+    """Map an unknown humanoid rig by names of its extremities and its hierarchy; with
+    ``shape`` (``rig_shape.rest_shape_z_up``'s joint and chain-end positions at rest), the
+    joints the names leave out are found by the rest pose's shape (``rig_shape.shape_map``).
 
     ``check=False`` returns what was found even when joints are missing (a UI shows the gaps);
     otherwise an incomplete mapping raises ``RigMappingError``."""
@@ -190,8 +195,22 @@ def auto_map(names: Sequence[str], parents: Sequence[int], check: bool = True) -
                     found[f"UpperLeg_{side}"] = up(lower)
     _map_trunk(found, parents)
     mapping = {k: names[v] for k, v in found.items() if v is not None and v >= 0}
+    shape_problem = None
+    if shape is not None and any(j not in mapping for j in JOINT_NAMES):
+        from .rig_shape import RigShapeError, shape_map
+
+        try:
+            by_shape = shape_map(parents, shape[0], shape[1], usable)
+            mapping.update({j: names[i] for j, i in by_shape.items() if j not in mapping})
+        except RigShapeError as e:
+            shape_problem = str(e)
     if check:
-        check_mapping(mapping, names)
+        try:
+            check_mapping(mapping, names)
+        except RigMappingError as e:
+            if shape_problem is None:
+                raise
+            raise RigMappingError(f"{e}; by its rest pose: {shape_problem}") from None
     return mapping
 
 
@@ -219,9 +238,11 @@ def detect_preset(names: Sequence[str]) -> str | None:
     return None
 
 
-def resolve_mapping(names: Sequence[str], parents: Sequence[int], rig: str = "auto"
+def resolve_mapping(names: Sequence[str], parents: Sequence[int], rig: str = "auto",
+                    shape: tuple[np.ndarray, np.ndarray] | None = None
                     ) -> tuple[str, dict[str, str]]:
-    """(preset name or 'auto', mapping) for ``rig`` = 'auto' or a preset name."""
+    """(preset name or 'auto', mapping) for ``rig`` = 'auto' or a preset name; ``shape``: as
+    ``auto_map``'s."""
     if rig != "auto":
         if rig not in PRESETS:
             raise RigMappingError(f"unknown rig preset {rig!r}; known: auto, {', '.join(PRESETS)}")
@@ -231,7 +252,7 @@ def resolve_mapping(names: Sequence[str], parents: Sequence[int], rig: str = "au
     preset = detect_preset(names)
     if preset is not None:
         return preset, dict(PRESETS[preset])
-    return "auto", auto_map(names, parents)
+    return "auto", auto_map(names, parents, shape=shape)
 
 
 _S = 2.0**-0.5
