@@ -195,15 +195,7 @@ def auto_map(names: Sequence[str], parents: Sequence[int], check: bool = True,
                     found[f"UpperLeg_{side}"] = up(lower)
     _map_trunk(found, parents)
     mapping = {k: names[v] for k, v in found.items() if v is not None and v >= 0}
-    shape_problem = None
-    if shape is not None and any(j not in mapping for j in JOINT_NAMES):
-        from .rig_shape import RigShapeError, shape_map
-
-        try:
-            by_shape = shape_map(parents, shape[0], shape[1], usable)
-            mapping.update({j: names[i] for j, i in by_shape.items() if j not in mapping})
-        except RigShapeError as e:
-            shape_problem = str(e)
+    shape_problem = _fill_by_shape(mapping, names, parents, shape, usable)
     if check:
         try:
             check_mapping(mapping, names)
@@ -212,6 +204,23 @@ def auto_map(names: Sequence[str], parents: Sequence[int], check: bool = True,
                 raise
             raise RigMappingError(f"{e}; by its rest pose: {shape_problem}") from None
     return mapping
+
+
+def _fill_by_shape(mapping: dict[str, str], names: Sequence[str], parents: Sequence[int],
+                   shape: tuple[np.ndarray, np.ndarray] | None, usable: list[int]
+                   ) -> str | None:
+    """Adds the joints ``mapping`` lacks from the rest pose's shape; what the shape lacks, if
+    it could not."""
+    if shape is None or all(j in mapping for j in JOINT_NAMES):
+        return None
+    from .rig_shape import RigShapeError, shape_map
+
+    try:
+        by_shape = shape_map(parents, shape[0], shape[1], usable)
+    except RigShapeError as e:
+        return str(e)
+    mapping.update({j: names[i] for j, i in by_shape.items() if j not in mapping})
+    return None
 
 
 def check_mapping(mapping: dict[str, str], names: Sequence[str]) -> None:

@@ -137,6 +137,37 @@ def _arm(chest: int, hand_tip: int, parents: Sequence[int], children: list[list[
             "Hand": hand}
 
 
+def _left(parents: Sequence[int], pos: np.ndarray, tip: np.ndarray, feet: list[int],
+          pelvis: int) -> np.ndarray:
+    """The horizontal direction to the character's left when it faces where its toes point."""
+    fwd = (tip[feet[0]] + tip[feet[1]] - 2 * pos[pelvis])[:2]
+    if np.linalg.norm(fwd) < 1e-9:
+        raise RigShapeError("cannot tell which way the rig faces: its toes point nowhere")
+    fwd = fwd / np.linalg.norm(fwd)
+    return np.array([-fwd[1], fwd[0]])  # up × forward
+
+
+def _head(parents: Sequence[int], pos: np.ndarray, tip: np.ndarray, children: list[list[int]],
+          chest: int, hands: tuple[int, int], upper: list[int], stature: float
+          ) -> tuple[int, int] | None:
+    """(head joint, the joint that carries everything above the shoulders), or None."""
+    arm_roots = {_below(chest, h, parents)[0] for h in hands}
+    shoulder_z = max(pos[j, 2] for j in arm_roots)
+    # the head carries every chain end above the shoulders that is not an arm's (hair, eyes)
+    above = [j for j in upper if chest in _path(j, parents) and j != chest
+             and not arm_roots & set(_path(j, parents))
+             and tip[j, 2] > shoulder_z + 0.02 * stature]
+    if not above:
+        return None
+    top = above[0]
+    for j in above[1:]:
+        top = _lca(top, j, parents)
+    # the head joint sits about a tenth of the stature above the shoulders; a lone end at
+    # the top of the head (HeadTop_End, a hair bone) marks the end of the head bone below it
+    at_top = pos[top, 2] - shoulder_z > 0.15 * stature
+    return (parents[top] if not children[top] and at_top else top), top
+
+
 def shape_map(parents: Sequence[int], pos_z_up: np.ndarray, tip_z_up: np.ndarray,
               usable: Sequence[int] | None = None) -> dict[str, int]:
     """{canonical joint: joint index} from the rest pose alone (``rest_shape_z_up``'s
@@ -144,9 +175,9 @@ def shape_map(parents: Sequence[int], pos_z_up: np.ndarray, tip_z_up: np.ndarray
     ``RigShapeError`` naming what does not look like a humanoid."""
     from .skeleton import JOINT_NAMES
 
-    n = len(parents)
-    keep = set(range(n) if usable is None else usable)
-    children: list[list[int]] = [[] for _ in range(n)]
+    pos, tip = pos_z_up, tip_z_up
+    keep = set(range(len(parents)) if usable is None else usable)
+    children: list[list[int]] = [[] for _ in parents]
     for j, p in enumerate(parents):
         if p >= 0 and j in keep:
             children[p].append(j)
@@ -154,53 +185,36 @@ def shape_map(parents: Sequence[int], pos_z_up: np.ndarray, tip_z_up: np.ndarray
     if len(leaves) < 5:
         raise RigShapeError(f"the rig has {len(leaves)} chain ends; a humanoid has at least 5 "
                             "(head, hands, feet)")
-    z = tip_z_up[:, 2]
-    floor = float(z[leaves].min())
-    stature = float(z[leaves].max()) - floor
-    feet = sorted(leaves, key=lambda j: z[j])[:2]
+    stature = float(tip[leaves, 2].max() - tip[leaves, 2].min())
+    feet = sorted(leaves, key=lambda j: tip[j, 2])[:2]
     pelvis = _lca(feet[0], feet[1], parents)
     if pelvis < 0 or stature <= 0:
         raise RigShapeError("the two lowest chain ends do not meet in one hip joint")
-    fwd = (tip_z_up[feet[0]] + tip_z_up[feet[1]] - 2 * pos_z_up[pelvis])[:2]
-    if np.linalg.norm(fwd) < 1e-9:
-        raise RigShapeError("cannot tell which way the rig faces: its toes point nowhere")
-    fwd = fwd / np.linalg.norm(fwd)
-    left = np.array([-fwd[1], fwd[0]])  # up × forward
+    left = _left(parents, pos, tip, feet, pelvis)
     out: dict[str, int] = {}
-    legs = sorted(feet, key=lambda j: -float(pos_z_up[j, :2] @ left))
-    for side, leaf in zip("LR", legs):
+    for side, leaf in zip("LR", sorted(feet, key=lambda j: -float(pos[j, :2] @ left))):
         chain = _below(pelvis, leaf, parents)
-        out.update({f"{k}_{side}": v for k, v in _leg(chain, pos_z_up, tip_z_up, stature).items()})
+        out.update({f"{k}_{side}": v for k, v in _leg(chain, pos, tip, stature).items()})
     leg_joints = {j for leaf in feet for j in _below(pelvis, leaf, parents)}
     upper = [j for j in leaves if j not in feet and not leg_joints & set(_path(j, parents))]
     if len(upper) < 3:
         raise RigShapeError("the rig has no head and two arms above its hips")
-    side_of = {j: float(tip_z_up[j, :2] @ left) for j in upper}
-    hands = (max(upper, key=side_of.get), min(upper, key=side_of.get))
+    hands = (max(upper, key=lambda j: tip[j, :2] @ left),
+             min(upper, key=lambda j: tip[j, :2] @ left))
     chest = _lca(hands[0], hands[1], parents)
-    arm_roots = {_below(chest, h, parents)[0] for h in hands} if chest >= 0 else set()
-    shoulder_z = max((pos_z_up[j, 2] for j in arm_roots), default=0.0)
-    # the head carries every chain end above the shoulders that is not an arm's (hair, eyes)
-    above = [j for j in upper if chest >= 0 and chest in _path(j, parents) and j != chest
-             and not arm_roots & set(_path(j, parents)) and z[j] > shoulder_z + 0.02 * stature]
-    head_top = above[0] if above else None
-    for j in above[1:]:
-        head_top = _lca(head_top, j, parents)
     # where the legs' branch and the spine's meet is the body's root (the legs can hang from
     # a pelvis bone beside the spine, as Character Creator's and Daz's do)
     hips = _lca(pelvis, chest, parents)
-    if head_top is None or hips < 0 or chest == hips:
+    found = _head(parents, pos, tip, children, chest, hands, upper, stature) \
+        if chest >= 0 else None
+    if found is None or hips < 0 or chest == hips:
         raise RigShapeError("the arms do not branch from a chest above the hips")
-    shin = float(np.linalg.norm(pos_z_up[out["LowerLeg_L"]] - pos_z_up[out["Foot_L"]]))
+    head, top = found
+    shin = float(np.linalg.norm(pos[out["LowerLeg_L"]] - pos[out["Foot_L"]]))
     for side, leaf in zip("LR", hands):
         out.update({f"{k}_{side}": v for k, v in
-                    _arm(chest, leaf, parents, children, pos_z_up, shin).items()})
-    spine = _below(hips, chest, parents)
-    neck_path = _below(chest, head_top, parents)
-    # the head joint sits about a tenth of the stature above the shoulders; a lone end at
-    # the top of the head (HeadTop_End, a hair bone) marks the end of the head bone below it
-    at_top = pos_z_up[head_top, 2] - shoulder_z > 0.15 * stature
-    head = parents[head_top] if not children[head_top] and at_top else head_top
+                    _arm(chest, leaf, parents, children, pos, shin).items()})
+    spine, neck_path = _below(hips, chest, parents), _below(chest, top, parents)
     if len(spine) < 2 or head not in neck_path[1:]:
         raise RigShapeError("no spine joint between the hips and the chest, or no neck and head "
                             "above the chest")
