@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from blender_addon.core.clip import CanonicalClip, load_bvh_clip  # noqa: E402
+from blender_addon.core.clip import CanonicalClip, load_bvh_clip, without_bind_pose  # noqa: E402
 from blender_addon.core.defaults import default_humanoid  # noqa: E402
 from blender_addon.core.engine import inbetween_result  # noqa: E402
 from blender_addon.core.keyframes import keys_every  # noqa: E402
@@ -37,7 +37,7 @@ from blender_addon.core.request import InbetweenRequest, RandomPushes, run  # no
 
 def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
                   push_seed: int | None, model_file: Path, seed: int = 0) -> dict:
-    clip = load_bvh_clip(path).clip
+    clip = without_bind_pose(load_bvh_clip(path).clip)
     if seconds is not None:
         n = min(clip.num_frames, int(round(seconds * clip.fps)) + 1)
         clip = replace(clip, root_pos_m=clip.root_pos_m[:n],

@@ -18,6 +18,7 @@ from blender_addon.core.rig_names import RigMappingError, resolve_mapping
 from blender_addon.core.rig_shape import rest_shape_of_bones, rest_shape_z_up, shape_map
 from blender_addon.core.rotations import quat_from_axis_angle, quat_rotate
 
+
 def _anonymous(text: str) -> tuple[str, list[str]]:
     """The BVH text with joint i renamed ``Bone.{i:03d}``; the original names in order."""
     names = re.findall(r"^\s*(?:ROOT|JOINT)\s+(\S+)", text, flags=re.M)

@@ -71,10 +71,11 @@ def _bvh_files(folder: Path, recursive: bool = False) -> list[Path]:
 def retarget_folder(folder: str | Path, rig: str = "auto", min_frames: int = 31,
                     progress: Callable | None = None, recursive: bool = False) -> ClipSet:
     """Every BVH in ``folder`` (and its subfolders if ``recursive``) on the default humanoid at
-    30 fps; unreadable or unmappable clips are skipped with the reason. Raises
-    :class:`DataError` if none is usable."""
+    30 fps, without a leading exported bind pose (``CanonicalClip.bind_pose_frames``: CMU's
+    FBX exports start with the T-pose); unreadable or unmappable clips are skipped with the
+    reason. Raises :class:`DataError` if none is usable."""
     from blender_addon.core.bvh import BvhError
-    from blender_addon.core.clip import load_bvh_clip
+    from blender_addon.core.clip import load_bvh_clip, without_bind_pose
     from blender_addon.core.defaults import default_humanoid
     from blender_addon.core.keyframes import KeyframeError
     from blender_addon.core.rig_names import RigMappingError
@@ -84,7 +85,8 @@ def retarget_folder(folder: str | Path, rig: str = "auto", min_frames: int = 31,
     names, roots, rots, skipped = [], [], [], []
     for path in (progress(files) if progress else files):
         try:
-            clip = load_bvh_clip(path, rig=rig).clip.on_skeleton(target).resampled(CONTROL_FPS)
+            clip = without_bind_pose(load_bvh_clip(path, rig=rig).clip)
+            clip = clip.on_skeleton(target).resampled(CONTROL_FPS)
         except (BvhError, RigMappingError, KeyframeError, ValueError, OSError) as exc:
             skipped.append((path.name, f"{type(exc).__name__}: {' '.join(str(exc).split())}"))
             continue

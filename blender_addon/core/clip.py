@@ -38,6 +38,13 @@ def sample_pose(times_s: np.ndarray, root_pos_m: np.ndarray, local_quat_wxyz: np
     return root, quat_slerp(local_quat_wxyz[cur], local_quat_wxyz[nxt], w[:, None])
 
 
+def without_bind_pose(clip: CanonicalClip) -> CanonicalClip:
+    """The clip from its first frame of motion (``CanonicalClip.bind_pose_frames``)."""
+    n = clip.bind_pose_frames()
+    return clip if n == 0 else replace(clip, root_pos_m=clip.root_pos_m[n:],
+                                       local_quat_wxyz=clip.local_quat_wxyz[n:])
+
+
 def root_on_skeleton(root_pos_m: np.ndarray, src: Skeleton, target: Skeleton) -> np.ndarray:
     """A root path [T, 3] for a character of other proportions: scaled with the leg length, its
     height measured above the planted ankle, so both characters' soles meet the floor at the
@@ -80,6 +87,21 @@ class CanonicalClip:
         n = int(np.floor(self.duration_s * fps + 1e-6)) + 1
         root, rot = self.sample(np.arange(n) / fps)
         return replace(self, root_pos_m=root, local_quat_wxyz=rot, fps=float(fps))
+
+    def bind_pose_frames(self, jump_deg: float = 45.0) -> int:
+        """How many leading frames are no part of the motion: an exported bind pose (FBX
+        exports often start with the T-pose), a frame some joint leaves by more than
+        ``jump_deg`` for the next while the rest of the clip moves under a fifth of that."""
+        q = self.local_quat_wxyz
+        if len(q) < 8:
+            return 0
+        dot = np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=-1)), 0.0, 1.0)
+        step_deg = np.degrees(2.0 * np.arccos(dot)).max(axis=1)  # [T-1] largest joint turn
+        lead = 0
+        for n in range(3):
+            if step_deg[n] > jump_deg and np.median(step_deg[n + 1:]) < step_deg[n] / 5.0:
+                lead = n + 1
+        return lead
 
     def on_skeleton(self, target: Skeleton) -> CanonicalClip:
         """The same motion for a character of other proportions: rotations carry over, the

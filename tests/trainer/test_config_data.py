@@ -8,8 +8,10 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from fixture_paths import CMU_FBX
 from trainer_helpers import BANDAI, CONFIGS, ROOT, WALK, run_cli, tiny_config
 
+from blender_addon.core.clip import load_bvh_clip
 from trainer.config import config_to_toml, load_config
 from trainer.data import load_cache, make_split, retarget_folder, save_cache
 from trainer.errors import ConfigError, DataError
@@ -88,6 +90,17 @@ def test_prepare_caches_real_clips_and_reports_skipped_ones(tmp_path):
         assert a.shape == b.shape and np.max(np.abs(a - b)) < 1e-6  # float32 storage
     with np.load(tmp_path / "c.npz", allow_pickle=False) as z:  # no pickled objects inside
         assert z["names"].dtype.kind == "U"
+
+
+def test_prepare_drops_a_leading_bind_pose(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    shutil.copy(CMU_FBX, data / CMU_FBX.name)
+    clips = retarget_folder(data, "auto")
+    # the file's 120 fps from its second frame, at 30 fps: one frame fewer than from its first
+    full = load_bvh_clip(CMU_FBX).clip
+    assert full.fps == 120.0 and full.bind_pose_frames() == 1
+    assert len(clips.root_pos_m[0]) == int(np.floor((full.num_frames - 2) / 4 + 1e-6)) + 1
 
 
 def test_prepare_cli_reports_an_empty_data_folder(tmp_path):
