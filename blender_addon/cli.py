@@ -76,6 +76,7 @@ def run_kinematic_cli(args: argparse.Namespace) -> int:
                                   "missing; pass --kinematic-model FILE")
     model = KinematicModel(path)
     loaded = load_bvh_clip(args.input, rig=args.rig)
+    warn_bind_pose(args.input, loaded.clip)
     keys = keys_every(loaded.clip, args.interval)
     result = model.inbetween(keys, out_fps=loaded.clip.fps)
     out = bvh_from_canonical(loaded, result.clip)
@@ -92,6 +93,15 @@ def run_kinematic_cli(args: argparse.Namespace) -> int:
             "warnings": result.warnings, "contact_joints": list(result.contact_joints),
             "contact": np.round(result.contact, 3).tolist()}, indent=1))
     return 0
+
+
+def warn_bind_pose(path: Path, clip) -> None:
+    """The keys start at the file's first frame: say so when that frame is no motion."""
+    n = clip.bind_pose_frames()
+    if n:
+        print(f"warning: {path.name} starts with {n} frame{'s' * (n > 1)} of an exported bind "
+              "pose (a joint jumps from it to the motion); the first key is that pose",
+              file=sys.stderr)
 
 
 def check_output_paths(*paths: Path | None) -> None:
@@ -129,6 +139,7 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
     check_output_paths(args.out, args.report)
     controller, policy = controller_choice(args.controller, args.policy)
     loaded = load_bvh_clip(args.input, rig=args.rig)
+    warn_bind_pose(args.input, loaded.clip)
     keys = keys_every(loaded.clip, args.interval)
     fps = loaded.clip.fps
     request = InbetweenRequest(

@@ -10,7 +10,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from fixture_paths import BANDAI_10S, BANDAI_WALK, CMU_CGSPEED
+from fixture_paths import BANDAI_10S, BANDAI_WALK, CMU_CGSPEED, CMU_FBX
 
 from blender_addon.cli import main
 from blender_addon.core.bvh import read_bvh, write_bvh
@@ -71,6 +71,15 @@ def test_keeps_the_inputs_frame_rate_and_skeleton_for_a_cmu_clip(tmp_path):
     assert res.frame_time_s == pytest.approx(src.frame_time_s)
     assert res.joint_names == src.joint_names
     assert res.num_frames == (src.num_frames - 1) // 240 * 240 + 1
+
+
+def test_a_file_that_starts_with_a_bind_pose_is_said_to(tmp_path, capsys):
+    assert main(["inbetween", str(CMU_FBX), "--out", str(tmp_path / "o.bvh"),
+                 "--mode", "kinematic"]) == 0
+    assert "07_01_cmu.bvh starts with 1 frame of an exported bind pose" in capsys.readouterr().err
+    assert main(["inbetween", str(CMU_CGSPEED), "--out", str(tmp_path / "c.bvh"),
+                 "--mode", "kinematic"]) == 0
+    assert "bind pose" not in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("make, needle", [
