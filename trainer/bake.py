@@ -37,17 +37,20 @@ def clip_interval(name: str, interval_s: tuple[float, float], seed: int) -> floa
 
 
 def bake_clip(name: str, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
-              interval_s: float, budget: int, seed: int, kinematic_file: str | None) -> dict:
+              interval_s: float, budget: int, seed: int, kinematic_file: str | None,
+              lock_feet: bool = True) -> dict:
     """Plan one clip (on the default humanoid, 30 fps); the arrays and figures to store."""
     from blender_addon.core.clip import CanonicalClip
     from blender_addon.core.defaults import default_humanoid
     from blender_addon.core.keyframes import keys_every
+    from blender_addon.core.planner import PlannerConfig
     from blender_addon.core.request import InbetweenRequest, run
 
     clip = CanonicalClip(root_pos_m, local_quat_wxyz, 30.0, default_humanoid().skeleton, name)
     keys = keys_every(clip, interval_s)
     t0 = time.perf_counter()
-    *_, result = run(InbetweenRequest(keys, budget=budget, seed=seed,
+    config = PlannerConfig(samples=budget, lock_feet=lock_feet)
+    *_, result = run(InbetweenRequest(keys, planner_config=config, seed=seed,
                                       kinematic_model_file=kinematic_file))
     rep = result.report.to_dict()
     return {"qpos": result.sim_qpos.astype(np.float32),
@@ -75,7 +78,7 @@ def _write_manifest(out_dir: Path, manifest: dict) -> None:
 
 def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0, 1.0),
              budget: int = 400, seed: int = 0, kinematic_file: str | None = None,
-             max_clips: int = 0, progress=None) -> dict:
+             max_clips: int = 0, progress=None, lock_feet: bool = True) -> dict:
     """Bake every clip of the ``ClipSet`` not in the manifest yet (at most ``max_clips``, 0:
     all); returns the manifest."""
     from blender_addon.core.defaults import default_humanoid
@@ -85,13 +88,15 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     manifest = read_manifest(out)
-    planner = asdict(PlannerConfig(samples=budget))
+    planner = asdict(PlannerConfig(samples=budget, lock_feet=lock_feet))
     planner.pop("threads")  # the result is the same on any number
     made_with = {"humanoid_hash": default_humanoid().model_hash, "budget": budget,
                  "seed": seed, "interval_s": list(interval_s),
                  "kinematic_hash": _file_hash(Path(kinematic_file or DEFAULT_KINEMATIC_FILE)),
                  "planner": json.loads(json.dumps(planner))}
-    if manifest.get("made_with", made_with) != made_with:
+    before = json.loads(json.dumps(manifest.get("made_with", made_with)))
+    before["planner"].setdefault("lock_feet", False)  # bakes made before the option had none
+    if before != made_with:
         raise ValueError(f"{out} holds a bake made with {manifest['made_with']}; this one "
                          f"would be {made_with}: bake into another folder")
     manifest["made_with"] = made_with
@@ -100,7 +105,8 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
     for i in (progress(todo) if progress else todo):
         name = clips.names[i]
         baked = bake_clip(name, clips.root_pos_m[i], clips.local_quat_wxyz[i],
-                          clip_interval(name, interval_s, seed), budget, seed, kinematic_file)
+                          clip_interval(name, interval_s, seed), budget, seed, kinematic_file,
+                          lock_feet)
         np.savez_compressed(out / f"{name}.npz", qpos=baked["qpos"], qvel=baked["qvel"],
                             key_frames=baked["key_frames"])
         manifest["clips"][name] = baked["figures"]

@@ -114,6 +114,9 @@ def _parser() -> argparse.ArgumentParser:
     bk.add_argument("--budget", type=int, default=400, help="planner samples per 0.1 s (400)")
     bk.add_argument("--seed", type=int, default=0)
     bk.add_argument("--max-clips", type=int, default=0, help="stop after this many (0: all)")
+    bk.add_argument("--feet", choices=("locked", "free"), default="locked",
+                    help="the learned reference's stance feet held still (the planner's "
+                         "default) or left as the model makes them (bakes made before that)")
     bk.add_argument("--kinematic-model", default=None, help="the learned reference's model "
                     "(default: the bundled one)")
     be = sub.add_parser("bench", help="full training loop steps/s beside the physics-only rate")
@@ -337,7 +340,7 @@ def cmd_bake(args) -> int:
         bar.close()
 
     manifest = run_bake(clips, args.out, interval, args.budget, args.seed, args.kinematic_model,
-                        args.max_clips, progress)
+                        args.max_clips, progress, lock_feet=args.feet == "locked")
     done = manifest["clips"]
     falls = sum(1 for f in done.values() if f["fell"])
     print(f"{args.out}: {len(done)} of {len(clips)} clips baked "

@@ -92,6 +92,9 @@ class PlannerConfig:
     offset_ramp_steps: int = 1
     """Physics steps over which a segment's offset ramps from its parent's (1: a step, as
     SAMCON; a ramp as long as the segment delays the body's answer to the offset, and falls)."""
+    lock_feet: bool = True
+    """Hold the learned reference's stance feet still (``foot_lock``): a body cannot follow a
+    foot that slides under it, and the learned motion's feet slide."""
     smooth_targets: bool = True
     """Interpolate the reference's targets between control steps at every physics step
     (False: hold each control step's target over its substeps, as a stepped controller)."""

@@ -42,10 +42,7 @@ class CostWeights:
     upright: float = 10.0
     """× (|Δ pelvis up|² + 4 Δ head height²)."""
     root_world: float = 50.0
-    """× (|Δ root xy|² + ``root_world_vel`` |Δ root xy velocity|²): without it the root drifts
-    behind."""
-    root_world_vel: float = 0.1
-    """The root velocity's share of ``root_world`` (s²)."""
+    """× (|Δ root xy|² + 0.1 |Δ root xy velocity|²): without it the root drifts behind."""
     heading: float = 0.0
     """× (yaw error of the pelvis)²: heading errors turn into sideways drift."""
     fall: float = 1000.0
@@ -175,8 +172,7 @@ class StepCost:
             "upright": w.upright * (up + 4.0 * head),
             "root_world": w.root_world * (
                 np.sum((sim.qpos[..., r:r + 2] - ref.qpos[..., r:r + 2]) ** 2, axis=-1)
-                + w.root_world_vel * np.sum((sim.qvel[..., v:v + 2] - ref.qvel[..., v:v + 2]) ** 2,
-                                            axis=-1)),
+                + 0.1 * np.sum((sim.qvel[..., v:v + 2] - ref.qvel[..., v:v + 2]) ** 2, axis=-1)),
             "heading": w.heading * wrap_angle(heading_angle(qs) - heading_angle(qr)) ** 2,
             "fall": w.fall * self.fallen(sim),
         }

@@ -40,13 +40,14 @@ def _as_keys(clip, keys: Keyframes, fps: float) -> Keyframes:
     return Keyframes(t, clip.root_pos_m, clip.local_quat_wxyz, keys.skeleton)
 
 
-def engine_reference(keys: Keyframes, kind: str, model=None, fps: float = 30.0
-                     ) -> tuple[Keyframes | None, str, list[str]]:
+def engine_reference(keys: Keyframes, kind: str, model=None, fps: float = 30.0,
+                     lock_feet: bool = False) -> tuple[Keyframes | None, str, list[str]]:
     """(the engine's ``reference``, the kind followed, warnings) for reference ``kind``.
     "slerp": None (the engine's own). "kinematic": the model's motion through the keys, unless
     no body could make it (the model extrapolating on a rig or keys unlike its training data,
     ``implausible_motion``): then the keys' slerp, with the reason, rather than a simulation
-    chasing a root metres under the floor."""
+    chasing a root metres under the floor. ``lock_feet``: the motion's stance feet held still
+    over the model's predicted contacts (``foot_lock``), the keys untouched."""
     if kind == "slerp":
         return None, kind, []
     if kind != "kinematic":
@@ -55,7 +56,14 @@ def engine_reference(keys: Keyframes, kind: str, model=None, fps: float = 30.0
     if result.implausible:
         return None, "slerp", [f"learned reference not used: {result.implausible}; followed "
                                "the keys' slerp instead"]
-    return _as_keys(result.clip, keys, fps), kind, []
+    clip = result.clip
+    if lock_feet:
+        from .foot_lock import lock_feet as lock
+
+        t = keys.times_s[0] + np.arange(clip.num_frames) / fps
+        at_key = np.min(np.abs(t[:, None] - keys.times_s[None]), axis=1) < 0.5 / fps
+        clip = lock(clip, result.contact, result.contact_joints, at_key)
+    return _as_keys(clip, keys, fps), kind, []
 
 
 def dense_reference(keys: Keyframes, kind: str = "slerp", kinematic_model=None,

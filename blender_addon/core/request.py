@@ -194,7 +194,8 @@ def prepare(request: InbetweenRequest) -> Plan:
                               "kinematic model")
         if spacing.warning():
             warnings.append(f"learned reference: {spacing.warning()}")
-        reference, kind, notes = ref.engine_reference(request.keys, kind, model)
+        lock = bool(getattr(getattr(controller, "config", None), "lock_feet", False))
+        reference, kind, notes = ref.engine_reference(request.keys, kind, model, lock_feet=lock)
         warnings += notes
     if spec is not None and getattr(controller, "observation", None) == "keys":
         spacing = key_spacing(request.frames(), request.fps(), tuple(spec.key_interval_s))
