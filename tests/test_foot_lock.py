@@ -30,6 +30,9 @@ def test_a_sliding_point_is_held_at_its_median_and_faded_in_and_out():
     fixed[5] = True  # a key inside the contact: held where the key has it
     offset, weight = pin_offsets_xy(xy, contact, fixed, taper=1)
     np.testing.assert_allclose((xy + weight[:, None] * offset)[3:6, 0], 0.5)
+    offset, weight = pin_offsets_xy(xy, contact, np.zeros(10, dtype=bool), taper=1,
+                                    max_hold_m=0.15)  # 0.2 m from the median at the ends
+    assert not offset.any() and not weight.any()
 
 
 def test_the_learned_references_stance_feet_stop_sliding_and_nothing_else_moves():

@@ -27,6 +27,9 @@ from .rotations import (
 from .skeleton import JOINT_INDEX, PARENTS
 
 TAPER_FRAMES = 1
+# A contact whose foot would have to move further than this to hold still is no stance the
+# motion makes (a shuffle, a slide the model predicts as contact): it is left as it is.
+MAX_HOLD_M = 0.15
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -36,11 +39,13 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def pin_offsets_xy(point_xy: np.ndarray, contact: np.ndarray, fixed: np.ndarray,
-                   taper: int = TAPER_FRAMES) -> tuple[np.ndarray, np.ndarray]:
+                   taper: int = TAPER_FRAMES, max_hold_m: float = MAX_HOLD_M
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """For one point [T, 2] and its contact mask [T]: the horizontal offset [T, 2] that holds it
     still over each contact and its weight [T] in [0, 1] (0 on ``fixed`` frames and outside
     contacts, fading in and out over ``taper`` frames). A contact holding a fixed frame is held
-    where that frame has it, so the fixed frame needs no offset."""
+    where that frame has it, so the fixed frame needs no offset; one that would move the point
+    more than ``max_hold_m`` is left alone."""
     offset = np.zeros_like(point_xy)
     weight = np.zeros(len(point_xy))
     fixed_at = np.flatnonzero(fixed)
@@ -50,6 +55,8 @@ def pin_offsets_xy(point_xy: np.ndarray, contact: np.ndarray, fixed: np.ndarray,
         t = np.arange(a, b + 1)
         inside = fixed_at[(fixed_at >= a) & (fixed_at <= b)]
         anchor = point_xy[inside[0]] if len(inside) else np.median(point_xy[a:b + 1], axis=0)
+        if np.linalg.norm(anchor - point_xy[a:b + 1], axis=1).max() > max_hold_m:
+            continue
         w = np.minimum(1.0, np.minimum(t - a + 1, b - t + 1) / (taper + 1.0))
         for k in inside[1:]:  # held where the first has it: fade out around the others
             w = w * np.minimum(1.0, np.abs(t - k) / float(taper))
