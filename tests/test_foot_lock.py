@@ -22,13 +22,14 @@ def test_a_sliding_point_is_held_at_its_median_and_faded_in_and_out():
     xy = np.stack([np.linspace(0.0, 0.9, 10), np.zeros(10)], axis=1)
     contact = np.zeros(10, dtype=bool)
     contact[2:7] = True
-    offset, weight = pin_offsets_xy(xy, contact, np.zeros(10, dtype=bool), taper=1)
+    offset, weight = pin_offsets_xy(xy, contact, np.zeros(10, dtype=bool), taper=1,
+                                    max_hold_m=1.0)
     held = xy + weight[:, None] * offset
     np.testing.assert_allclose(held[3:6, 0], 0.4)  # the median of frames 2-6
     assert weight[2] == weight[6] == 0.5 and weight[:2].sum() == weight[7:].sum() == 0.0
     fixed = np.zeros(10, dtype=bool)
     fixed[5] = True  # a key inside the contact: held where the key has it
-    offset, weight = pin_offsets_xy(xy, contact, fixed, taper=1)
+    offset, weight = pin_offsets_xy(xy, contact, fixed, taper=1, max_hold_m=1.0)
     np.testing.assert_allclose((xy + weight[:, None] * offset)[3:6, 0], 0.5)
     offset, weight = pin_offsets_xy(xy, contact, np.zeros(10, dtype=bool), taper=1,
                                     max_hold_m=0.15)  # 0.2 m from the median at the ends
