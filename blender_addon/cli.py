@@ -78,7 +78,7 @@ def run_kinematic_cli(args: argparse.Namespace) -> int:
     loaded = load_bvh_clip(args.input, rig=args.rig)
     warn_bind_pose(args.input, loaded.clip)
     keys = keys_every(loaded.clip, args.interval)
-    result = model.inbetween(keys, out_fps=loaded.clip.fps)
+    result = model.inbetween(keys, out_fps=loaded.clip.fps, lock_feet=True)
     out = bvh_from_canonical(loaded, result.clip)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_bvh(out, args.out)

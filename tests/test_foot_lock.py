@@ -83,3 +83,16 @@ def test_the_planner_follows_the_learned_motion_with_its_stance_feet_held():
     at_key = np.isin(np.round(held.times_s * 30), np.round(keys.times_s * 30))
     assert at_key.sum() == keys.count
     assert np.array_equal(held.local_quat_wxyz[at_key], free.local_quat_wxyz[at_key])
+
+
+def test_the_kinematic_preview_holds_the_feet_as_the_planners_reference_does():
+    clip = load_bvh_clip(BANDAI_WALK).clip.resampled(30.0)
+    clip = replace(clip, root_pos_m=clip.root_pos_m[:91], local_quat_wxyz=clip.local_quat_wxyz[:91])
+    keys = keys_every(clip, 1.0)
+    model = KinematicModel(DEFAULT_KINEMATIC_FILE)
+    free, held = model.inbetween(keys), model.inbetween(keys, lock_feet=True)
+    fixed = np.zeros(free.clip.num_frames, dtype=bool)
+    fixed[::30] = True
+    expected = lock_feet(free.clip, free.contact, free.contact_joints, fixed)
+    assert np.array_equal(held.clip.local_quat_wxyz, expected.local_quat_wxyz)
+    assert not np.array_equal(held.clip.local_quat_wxyz, free.clip.local_quat_wxyz)

@@ -198,7 +198,7 @@ def _motion(options: BakeOptions, keys, frames: np.ndarray, fps: float, axes_qua
     partial = partial_key_lines(frames, keys.joint_set) if keys.partial else []
     if options.mode == MODE_KINEMATIC:
         model = load_kinematic_model(options.kinematic_model)
-        result = model.inbetween(keys, out_fps=float(CONTROL_HZ))
+        result = model.inbetween(keys, out_fps=float(CONTROL_HZ), lock_feet=True)
         summary = kinematic_summary(model.name, result.model_time_s, result.warnings, frames)
         return result, summary | {"partial_keys": partial}, model.name
     result = yield from _simulate(physics_request(options, keys, frames, fps, axes_quat_wxyz))

@@ -252,8 +252,11 @@ class KinematicModel:
                                                     TAU_INPUT: tau.astype(np.float32)})
         return tuple(np.asarray(o, dtype=np.float64) for o in out)
 
-    def inbetween(self, keys: Keyframes, out_fps: float = 30.0) -> KinematicResult:
-        """Dense motion at ``out_fps`` from the first key to the last, on the keys' skeleton."""
+    def inbetween(self, keys: Keyframes, out_fps: float = 30.0, lock_feet: bool = False
+                  ) -> KinematicResult:
+        """Dense motion at ``out_fps`` from the first key to the last, on the keys' skeleton;
+        ``lock_feet``: its stance feet held still over the predicted contacts (``foot_lock``),
+        the keys untouched."""
         if not (np.isfinite(out_fps) and out_fps > 0):
             raise KinematicModelError(f"output frame rate must be a positive number, got {out_fps}")
         t_start = time.perf_counter()
@@ -285,6 +288,10 @@ class KinematicModel:
         frame, key = np.nonzero(at_key)
         out.root_pos_m[frame] = keys.root_pos_m[key]  # the keys, exactly
         out.local_quat_wxyz[frame] = quat_normalize(keys.local_quat_wxyz[key])
+        if lock_feet:
+            from .foot_lock import lock_feet as lock
+
+            out = lock(out, contact[gap, slot], self.spec.contact_joints, at_key.any(axis=1))
         if not (np.all(np.isfinite(out.root_pos_m)) and np.all(np.isfinite(out.local_quat_wxyz))):
             raise KinematicModelError(f"{self.path.name} produced non-finite poses")
         problem = implausible_motion(out, keys)

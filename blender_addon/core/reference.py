@@ -52,18 +52,11 @@ def engine_reference(keys: Keyframes, kind: str, model=None, fps: float = 30.0,
         return None, kind, []
     if kind != "kinematic":
         raise UserError(f"reference must be one of {', '.join(REFERENCES)}, got {kind!r}")
-    result = model.inbetween(keys, out_fps=fps)
+    result = model.inbetween(keys, out_fps=fps, lock_feet=lock_feet)
     if result.implausible:
         return None, "slerp", [f"learned reference not used: {result.implausible}; followed "
                                "the keys' slerp instead"]
-    clip = result.clip
-    if lock_feet:
-        from .foot_lock import lock_feet as lock
-
-        t = keys.times_s[0] + np.arange(clip.num_frames) / fps
-        at_key = np.min(np.abs(t[:, None] - keys.times_s[None]), axis=1) < 0.5 / fps
-        clip = lock(clip, result.contact, result.contact_joints, at_key)
-    return _as_keys(clip, keys, fps), kind, []
+    return _as_keys(result.clip, keys, fps), kind, []
 
 
 def dense_reference(keys: Keyframes, kind: str = "slerp", kinematic_model=None,
