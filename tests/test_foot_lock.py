@@ -69,15 +69,15 @@ def test_the_learned_references_stance_feet_stop_sliding_and_nothing_else_moves(
         assert np.abs(cos).min() > 1 - 1e-9
 
 
-def test_the_planner_follows_the_learned_motion_with_its_stance_feet_held():
+def test_the_planner_can_follow_the_learned_motion_with_its_stance_feet_held():
     from blender_addon.core.planner import PlannerConfig
     from blender_addon.core.request import InbetweenRequest, prepare
 
     clip = load_bvh_clip(BANDAI_WALK).clip.resampled(30.0)
     clip = replace(clip, root_pos_m=clip.root_pos_m[:91], local_quat_wxyz=clip.local_quat_wxyz[:91])
     keys = keys_every(clip, 1.0)
-    held = prepare(InbetweenRequest(keys)).reference
-    free = prepare(InbetweenRequest(keys, planner_config=PlannerConfig(lock_feet=False))).reference
+    held = prepare(InbetweenRequest(keys, planner_config=PlannerConfig(lock_feet=True))).reference
+    free = prepare(InbetweenRequest(keys)).reference
     legs = [JOINT_INDEX[f"{n}_{s}"] for n in ("UpperLeg", "LowerLeg", "Foot") for s in "LR"]
     assert not np.array_equal(held.local_quat_wxyz[:, legs], free.local_quat_wxyz[:, legs])
     at_key = np.isin(np.round(held.times_s * 30), np.round(keys.times_s * 30))

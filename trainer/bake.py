@@ -38,7 +38,7 @@ def clip_interval(name: str, interval_s: tuple[float, float], seed: int) -> floa
 
 def bake_clip(name: str, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
               interval_s: float, budget: int, seed: int, kinematic_file: str | None,
-              lock_feet: bool = True) -> dict:
+              lock_feet: bool = False) -> dict:
     """Plan one clip (on the default humanoid, 30 fps); the arrays and figures to store."""
     from blender_addon.core.clip import CanonicalClip
     from blender_addon.core.defaults import default_humanoid
@@ -78,7 +78,7 @@ def _write_manifest(out_dir: Path, manifest: dict) -> None:
 
 def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0, 1.0),
              budget: int = 400, seed: int = 0, kinematic_file: str | None = None,
-             max_clips: int = 0, progress=None, lock_feet: bool = True) -> dict:
+             max_clips: int = 0, progress=None, lock_feet: bool = False) -> dict:
     """Bake every clip of the ``ClipSet`` not in the manifest yet (at most ``max_clips``, 0:
     all); returns the manifest."""
     from blender_addon.core.defaults import default_humanoid

@@ -114,9 +114,9 @@ def _parser() -> argparse.ArgumentParser:
     bk.add_argument("--budget", type=int, default=400, help="planner samples per 0.1 s (400)")
     bk.add_argument("--seed", type=int, default=0)
     bk.add_argument("--max-clips", type=int, default=0, help="stop after this many (0: all)")
-    bk.add_argument("--feet", choices=("locked", "free"), default="locked",
-                    help="the learned reference's stance feet held still (the planner's "
-                         "default) or left as the model makes them (bakes made before that)")
+    bk.add_argument("--feet", choices=("free", "locked"), default="free",
+                    help="the learned reference's feet as the model makes them (the planner's "
+                         "default), or its stance feet held still")
     bk.add_argument("--kinematic-model", default=None, help="the learned reference's model "
                     "(default: the bundled one)")
     be = sub.add_parser("bench", help="full training loop steps/s beside the physics-only rate")

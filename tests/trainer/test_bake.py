@@ -49,15 +49,14 @@ def test_a_bake_folder_made_otherwise_is_refused(two_clips, tmp_path):
         run_bake(two_clips, tmp_path, budget=40)
 
 
-def test_a_bake_made_before_feet_were_locked_resumes_only_with_free_feet(two_clips, tmp_path):
-    run_bake(two_clips, tmp_path, budget=20, max_clips=1, lock_feet=False)
+def test_a_bake_made_before_the_feet_option_resumes_only_with_free_feet(two_clips, tmp_path):
+    run_bake(two_clips, tmp_path, budget=20, max_clips=1)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     del manifest["made_with"]["planner"]["lock_feet"]  # as such bakes were written
     (tmp_path / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ValueError, match="bake into another folder"):
-        run_bake(two_clips, tmp_path, budget=20)
-    assert sorted(run_bake(two_clips, tmp_path, budget=20, lock_feet=False)["clips"]) == \
-        ["a", "b"]
+        run_bake(two_clips, tmp_path, budget=20, lock_feet=True)
+    assert sorted(run_bake(two_clips, tmp_path, budget=20)["clips"]) == ["a", "b"]
 
 
 def test_drawn_intervals_are_in_range_and_the_same_on_every_run():
