@@ -48,7 +48,14 @@ from .control_rig import (
     evaluated_samples,
 )  # fmt: skip
 from .report_text import kinematic_summary, partial_key_lines, physics_summary
-from .rig_read import armature_rest, bone_path, key_frames, keyed_joints, pose_samples
+from .rig_read import (
+    armature_rest,
+    bone_path,
+    control_keyed_joints,
+    key_frames,
+    keyed_joints,
+    pose_samples,
+)
 from .rotation_modes import channels_from_quat, rotation_property
 
 
@@ -118,8 +125,7 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
     settings = getattr(obj, "physics_inbetween", None)
     source = source_action(obj, settings)
     ident = getattr(action_io.assigned_slot(obj), "identifier", None)
-    src_slot = slot_for(source, ident)
-    rest = armature_rest(obj)
+    src_slot, rest = slot_for(source, ident), armature_rest(obj)
     preset, bones = resolve_bones(rest, options.bones, options.rig)
     hips = bones["Hips"]
     if obj.data.bones[hips].use_connect:
@@ -127,21 +133,21 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
                         "the root motion; disconnect it")
     fps = scene.render.fps / scene.render.fps_base
     driven = bool(driven_bones(obj, bones))
-    controls = control_rig(obj, bones) if options.onto == ONTO_CONTROLS else None
+    rig_controls = control_rig(obj, bones) if driven else None
+    controls = rig_controls if options.onto == ONTO_CONTROLS else None
     if driven and options.onto == ONTO_CONTROLS and controls is None:
         raise BakeError(f"constraints drive the mapped bones of {obj.name} (a control rig) "
                         "whose controls are unknown here; bake onto the deform bones instead")
     if controls is not None:
         bones, hips = dict(controls.bones), controls.bones["Hips"]
     frames, samples, joint_set = _read_keys(scene, obj, source, src_slot, rest, bones, hips,
-                                            driven, options.frame_range)
+                                            driven, options.frame_range, rig_controls)
     mapped = map_rig(rest, samples, bones, preset, scene.unit_settings.scale_length)
     keys = keyframes_from_samples(mapped, samples, fps, joint_set)
     t_read = time.perf_counter() - t0
     result, summary, policy = yield from _motion(options, keys, frames, fps,
                                                  mapped.rig_map.axes_quat_wxyz)
     t_sim = time.perf_counter() - t0 - t_read
-
     out = out_frames(frames[0], frames[-1])
     root, rot = result.clip.sample((out - frames[0]) / fps)
     mapped_idx = mapped.mapped_bones()
@@ -170,9 +176,10 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
                       "total_s": time.perf_counter() - t0}, out, root, rot)
 
 
-def _read_keys(scene, obj, source, src_slot, rest, bones, hips, driven, frame_range):
-    """The key frames (at least two), the rig's pose at them and which joints each sets (None
-    on a control rig: its keys are on controls, so every key sets every joint)."""
+def _read_keys(scene, obj, source, src_slot, rest, bones, hips, driven, frame_range,
+               controls=None):
+    """The key frames (at least two), the rig's pose at them and which joints each sets (on a
+    control rig, ``controls``: by the controls keyed at each; None where they are unknown)."""
     found = action_key_frames(source, src_slot) if driven else key_frames(
         obj, source, src_slot, list(bones.values()), hips)
     frames = keys_in_range(found, frame_range)
@@ -181,7 +188,9 @@ def _read_keys(scene, obj, source, src_slot, rest, bones, hips, driven, frame_ra
                         f"(action {source.name}), found {len(frames)}"
                         + (f" at frame {frames[0]:g}" if len(frames) else ""))
     if driven:
-        return frames, evaluated_samples(scene, obj, source, src_slot, frames, rest), None
+        joint_set = None if controls is None else control_keyed_joints(obj, source, src_slot,
+                                                                       controls, frames)
+        return frames, evaluated_samples(scene, obj, source, src_slot, frames, rest), joint_set
     return (frames, pose_samples(obj, source, src_slot, frames, rest),
             keyed_joints(obj, source, src_slot, bones, frames))
 

@@ -97,6 +97,25 @@ def keyed_joints(obj, action, slot, bones: dict[str, str], frames: np.ndarray) -
     return out
 
 
+def control_keyed_joints(obj, action, slot, rig, frames: np.ndarray) -> np.ndarray:
+    """[K, J] bool for a control rig (``control_logic.ControlRig``): a joint is set at a frame
+    where its control holds a rotation key, the hips also where the root control holds one (or
+    a location key). A frame with a transform key on any other control (an IK target, a pole)
+    sets joints no table here names, so it counts as a full key; custom properties (the IK/FK
+    switches) set none."""
+    by_control = {joint: rig.controls[bone] for joint, bone in rig.bones.items()}
+    frames = np.round(np.asarray(frames, dtype=np.float64), 3)
+    out = keyed_joints(obj, action, slot, by_control, frames)
+    out[:, 0] |= keyed_joints(obj, action, slot, {"Hips": rig.root_control}, frames)[:, 0]
+    known = set(by_control.values()) | {rig.root_control}
+    for (path, _), fc in action_io.curve_map(action, slot).items():
+        bone = path[len('pose.bones["'):].partition('"]')[0] if path.startswith(
+            'pose.bones["') else None
+        if bone is not None and bone not in known and '"][' not in path:
+            out[np.isin(frames, np.round(action_io.key_frames(fc), 3))] = True
+    return out
+
+
 def key_frames(obj, action, slot, bones: list[str], hips: str) -> np.ndarray:
     """Sorted frames holding a key on the rotation of ``bones`` or the location of ``hips``."""
     frames_of = _bone_key_frames(obj, action, slot)

@@ -95,9 +95,9 @@ def test_the_reference_is_built_from_the_keys_the_engine_gets(monkeypatch):
         seen["engine_keys"], seen["reference"] = keys, kw["reference"]
         return real_engine(keys, **kw)
 
-    def spy_reference(keys, kind, model=None, fps=30.0):
+    def spy_reference(keys, kind, model=None, fps=30.0, **kw):
         seen["reference_keys"] = keys
-        return real_ref(keys, kind, model, fps)
+        return real_ref(keys, kind, model, fps, **kw)
 
     monkeypatch.setattr(engine, "run_inbetween", spy_engine)
     monkeypatch.setattr(reference, "engine_reference", spy_reference)

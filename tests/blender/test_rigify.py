@@ -3,6 +3,8 @@ evaluates, the result written onto its FK controls, the deform bones following."
 
 from __future__ import annotations
 
+import json
+
 import bpy
 import numpy as np
 import pytest
@@ -121,3 +123,20 @@ def test_a_constrained_rig_with_unknown_controls_is_refused_and_nothing_changes(
     with pytest.raises(BakeError, match="constraints drive the mapped bones.*deform bones"):
         bake(bpy.context.scene, rig, BakeOptions(policy="tracker"))
     assert action_state(rig) == before and sorted(a.name for a in bpy.data.actions) == actions
+
+
+def test_a_frame_keyed_on_some_fk_controls_sets_only_their_joints():
+    rig, _, frames = rigify_rig(seconds=2)
+    for frame in (16, 46):  # the left leg keyed alone, between two keys
+        bpy.context.scene.frame_set(frame)
+        for control in ("thigh_fk.L", "shin_fk.L"):
+            pb = rig.pose.bones[control]
+            pb.rotation_quaternion = (0.98, 0.2, 0.0, 0.0)
+            pb.keyframe_insert("rotation_quaternion", frame=frame)
+    ik = rig.pose.bones["foot_ik.L"]  # at 46 also an IK control, which sets what no table
+    ik.location = (0.0, 0.05, 0.0)  # here names: a full key
+    ik.keyframe_insert("location", frame=46)
+    res = bake(bpy.context.scene, rig, BakeOptions(mode="kinematic"))
+    assert res.summary["partial_keys"] == ["frame 16 keys UpperLeg_L, LowerLeg_L only"]
+    assert json.loads(rig.physics_inbetween.report_json)["partial_keys"] == \
+        res.summary["partial_keys"]
