@@ -176,23 +176,33 @@ def bake_steps(scene, obj, options: BakeOptions) -> Iterator[float | BakeResult]
                       "total_s": time.perf_counter() - t0}, out, root, rot)
 
 
+def keys_and_joints(obj, source, slot, bones, hips, driven, controls=None, frame_range=None
+                    ) -> tuple[np.ndarray, np.ndarray | None]:
+    """The key frames (in ``frame_range``) and which joints each sets [K, J], as a bake reads
+    them: a plain rig's on its mapped ``bones``; a control rig's (``driven``) on its controls,
+    each frame setting the joints of the ``controls`` keyed there (None: unknown controls)."""
+    if driven:
+        frames = keys_in_range(action_key_frames(source, slot), frame_range)
+        return frames, None if controls is None else control_keyed_joints(
+            obj, source, slot, controls, frames)
+    frames = keys_in_range(key_frames(obj, source, slot, list(bones.values()), hips),
+                           frame_range)
+    return frames, keyed_joints(obj, source, slot, bones, frames)
+
+
 def _read_keys(scene, obj, source, src_slot, rest, bones, hips, driven, frame_range,
                controls=None):
-    """The key frames (at least two), the rig's pose at them and which joints each sets (on a
-    control rig, ``controls``: by the controls keyed at each; None where they are unknown)."""
-    found = action_key_frames(source, src_slot) if driven else key_frames(
-        obj, source, src_slot, list(bones.values()), hips)
-    frames = keys_in_range(found, frame_range)
+    """The key frames (at least two), the rig's pose at them and which joints each sets
+    (``keys_and_joints``)."""
+    frames, joint_set = keys_and_joints(obj, source, src_slot, bones, hips, driven, controls,
+                                        frame_range)
     if len(frames) < 2:
         raise BakeError(f"need at least 2 keys on the mapped bones of {obj.name} "
                         f"(action {source.name}), found {len(frames)}"
                         + (f" at frame {frames[0]:g}" if len(frames) else ""))
-    if driven:
-        joint_set = None if controls is None else control_keyed_joints(obj, source, src_slot,
-                                                                       controls, frames)
-        return frames, evaluated_samples(scene, obj, source, src_slot, frames, rest), joint_set
-    return (frames, pose_samples(obj, source, src_slot, frames, rest),
-            keyed_joints(obj, source, src_slot, bones, frames))
+    samples = evaluated_samples(scene, obj, source, src_slot, frames, rest) if driven else \
+        pose_samples(obj, source, src_slot, frames, rest)
+    return frames, samples, joint_set
 
 
 def _written_onto(controls, driven: bool) -> str:

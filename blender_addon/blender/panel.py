@@ -54,10 +54,9 @@ def current_bones(obj) -> dict[str, str]:
 def keys_summary(obj, scene) -> tuple[KeySpacing, list[str], list[str]] | None:
     """Keys on the mapped bones of the action holding the keys, the spacing warnings for the
     chosen mode (and reference) and a line per partial key; None without an action."""
-    from .bake import slot_for, source_action
-    from .control_rig import driven_bones
+    from .bake import keys_and_joints, slot_for, source_action
+    from .control_rig import control_rig, driven_bones
     from .report_text import partial_key_lines
-    from .rig_read import key_frames, keyed_joints
 
     ad = obj.animation_data
     if ad is None or ad.action is None:
@@ -65,17 +64,16 @@ def keys_summary(obj, scene) -> tuple[KeySpacing, list[str], list[str]] | None:
     settings = obj.physics_inbetween
     source = source_action(obj, settings)
     slot = slot_for(source, getattr(action_io.assigned_slot(obj), "identifier", None))
-    bones = current_bones(obj)
-    names = [b for b in bones.values() if b in obj.pose.bones]
-    frames = key_frames(obj, source, slot, names, bones.get("Hips", ""))
+    bones = {j: b for j, b in current_bones(obj).items() if b in obj.pose.bones}
+    driven = bool(driven_bones(obj, bones))
+    frames, joint_set = keys_and_joints(obj, source, slot, bones, bones.get("Hips", ""), driven,
+                                        control_rig(obj, bones) if driven else None)
     fps = scene.render.fps / scene.render.fps_base
     mode = MODE_KINEMATIC if settings.mode == "KINEMATIC" else MODE_PHYSICS
     info, warnings = spacing_checks(frames, fps, mode, shown_reference(settings),
                                     tuple(settings.policy_key_interval),
                                     trained=settings.policy_mode != "PLANNER")
-    present = {j: b for j, b in bones.items() if b in obj.pose.bones}
-    partial = [] if driven_bones(obj, present) else partial_key_lines(  # as the bake reads
-        frames, keyed_joints(obj, source, slot, present, frames))
+    partial = [] if joint_set is None else partial_key_lines(frames, joint_set)
     return info, warnings, partial
 
 

@@ -136,6 +136,8 @@ def test_a_frame_keyed_on_some_fk_controls_sets_only_their_joints():
     ik = rig.pose.bones["foot_ik.L"]  # at 46 also an IK control, which sets what no table
     ik.location = (0.0, 0.05, 0.0)  # here names: a full key
     ik.keyframe_insert("location", frame=46)
+    _, _, listed = panel.keys_summary(rig, bpy.context.scene)  # the panel, before the bake
+    assert listed == ["frame 16 keys UpperLeg_L, LowerLeg_L only"]
     res = bake(bpy.context.scene, rig, BakeOptions(mode="kinematic"))
     assert res.summary["partial_keys"] == ["frame 16 keys UpperLeg_L, LowerLeg_L only"]
     assert json.loads(rig.physics_inbetween.report_json)["partial_keys"] == \
