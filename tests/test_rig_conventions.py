@@ -1,8 +1,8 @@
 """The rig conventions animators bring (Daz Genesis 8 and 9, VRoid and VRM, MPFB's game rig,
 Rigify's metarig, the UE5 mannequin, Character Creator, Mixamo; Rigify DEF- and CMU in
-test_retarget.py), each as its
-tool exports it (names, hierarchy with twist bones, A- or T-pose rest, cm or m, Y or Z up):
-mapped, a real walk put on it and read back exactly, and in-betweened end to end by the CLI."""
+test_retarget.py), each as its tool exports it (names, hierarchy with twist bones, A- or T-pose
+rest, cm or m, Y or Z up): mapped, a real walk put on it and read back exactly, and
+in-betweened end to end by the CLI."""
 
 from __future__ import annotations
 
