@@ -58,6 +58,7 @@ def test_unmappable_rig_error_lists_the_missing_joints():
     msg = str(err.value)
     for joint in ("Foot_L", "Foot_R", "Hand_R", "Hips"):
         assert joint in msg
+    assert "Hand_L=hand_L" in msg and "mapping preset" in msg  # what it found, and the fix
 
 
 def test_unknown_preset_is_rejected_with_the_known_ones():

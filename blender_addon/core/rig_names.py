@@ -200,9 +200,12 @@ def auto_map(names: Sequence[str], parents: Sequence[int], check: bool = True,
         try:
             check_mapping(mapping, names)
         except RigMappingError as e:
-            if shape_problem is None:
-                raise
-            raise RigMappingError(f"{e}; by its rest pose: {shape_problem}") from None
+            why = f"; by its rest pose: {shape_problem}" if shape_problem else ""
+            found = ", ".join(f"{j}={mapping[j]}" for j in JOINT_NAMES if j in mapping)
+            raise RigMappingError(
+                f"{e}{why}; found {found or 'nothing'}; name the rest in a mapping preset "
+                "(the panel's mapping rows, saved as JSON: the batch script's --mapping)"
+            ) from None
     return mapping
 
 
