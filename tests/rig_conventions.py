@@ -176,6 +176,11 @@ CONVENTIONS: dict[str, dict] = {
     ]},
 }  # fmt: skip
 
+# A generated Rigify rig's ORG- bones: the metarig's hierarchy under its generated names.
+_META = CONVENTIONS["rigify_metarig"]
+CONVENTIONS["rigify_org"] = {**_META, "bones": [
+    ("ORG-" + n, "ORG-" + p if p else None, r) for n, p, r in _META["bones"]]}
+
 # What each convention's trunk must map to (the limbs are checked by name in the tests).
 EXPECTED_TRUNK = {
     "daz_genesis8": ("hip", "abdomenLower", "chestUpper", "neckLower", "head"),
@@ -188,6 +193,8 @@ EXPECTED_TRUNK = {
     "ue5_mannequin": ("pelvis", "spine_01", "spine_05", "neck_01", "head"),
     "character_creator": ("CC_Base_Hip", "CC_Base_Waist", "CC_Base_Spine02", "CC_Base_NeckTwist01",
                           "CC_Base_Head"),
+    "rigify_org": ("ORG-spine", "ORG-spine.001", "ORG-spine.003", "ORG-spine.004",
+                   "ORG-spine.006"),
     "mixamo": ("mixamorig:Hips", "mixamorig:Spine", "mixamorig:Spine2", "mixamorig:Neck",
                "mixamorig:Head"),
 }
