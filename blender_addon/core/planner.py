@@ -94,9 +94,8 @@ class PlannerConfig:
     SAMCON; a ramp as long as the segment delays the body's answer to the offset, and falls)."""
     lock_feet: bool = False
     """Follow the learned reference with its stance feet held still (``foot_lock``), as the
-    kinematic preview shows it. Off by default: on validation clips it cut the key error
-    (19.9 -> 15.6 and 31.8 -> 19.3 cm over two seeds, the fastest run 66.9 -> 24.7), but on 11 of
-    the held-out clips it was level (10.3 vs 10.1 cm) and a walk fell (docs/training-log.md)."""
+    kinematic preview shows it. Off: it keeps the fastest validation runs up with their keys,
+    but held-out walks gained nothing and one fell (docs/training-log.md)."""
     smooth_targets: bool = True
     """Interpolate the reference's targets between control steps at every physics step
     (False: hold each control step's target over its substeps, as a stepped controller)."""
