@@ -41,21 +41,13 @@ from .bake_options import (
     physics_request,
 )
 from .control_rig import (
-    action_key_frames,
     control_rig,
     control_writes,
     driven_bones,
     evaluated_samples,
 )  # fmt: skip
 from .report_text import kinematic_summary, partial_key_lines, physics_summary
-from .rig_read import (
-    armature_rest,
-    bone_path,
-    control_keyed_joints,
-    key_frames,
-    keyed_joints,
-    pose_samples,
-)
+from .rig_read import ActionKeys, armature_rest, bone_path, pose_samples
 from .rotation_modes import channels_from_quat, rotation_property
 
 
@@ -181,13 +173,12 @@ def keys_and_joints(obj, source, slot, bones, hips, driven, controls=None, frame
     """The key frames (in ``frame_range``) and which joints each sets [K, J], as a bake reads
     them: a plain rig's on its mapped ``bones``; a control rig's (``driven``) on its controls,
     each frame setting the joints of the ``controls`` keyed there (None: unknown controls)."""
+    keys = ActionKeys(obj, source, slot)
     if driven:
-        frames = keys_in_range(action_key_frames(source, slot), frame_range)
-        return frames, None if controls is None else control_keyed_joints(
-            obj, source, slot, controls, frames)
-    frames = keys_in_range(key_frames(obj, source, slot, list(bones.values()), hips),
-                           frame_range)
-    return frames, keyed_joints(obj, source, slot, bones, frames)
+        frames = keys_in_range(keys.any_pose_key_frames(), frame_range)
+        return frames, None if controls is None else keys.control_keyed_joints(controls, frames)
+    frames = keys_in_range(keys.key_frames(list(bones.values()), hips), frame_range)
+    return frames, keys.keyed_joints(bones, frames)
 
 
 def _read_keys(scene, obj, source, src_slot, rest, bones, hips, driven, frame_range,

@@ -55,15 +55,6 @@ def control_rig(obj, bones: dict[str, str]) -> ControlRig | None:
     return rigify_controls(tuple(b.name for b in obj.data.bones), bones)
 
 
-def action_key_frames(action, slot) -> np.ndarray:
-    """Sorted frames holding a key on any pose-bone channel of the action (the controls)."""
-    found = [np.empty(0)]
-    for (path, _), fc in action_io.curve_map(action, slot).items():
-        if path.startswith("pose.bones["):
-            found.append(action_io.key_frames(fc))
-    return np.unique(np.round(np.concatenate(found), 3))
-
-
 def _pose_matrices(obj) -> np.ndarray:
     return bone_matrices(obj.pose.bones, "matrix")
 

@@ -42,8 +42,20 @@ def detection(obj) -> Detection:
     if found.missing:  # names leave joints out: the rest pose's shape may find them
         from .rig_read import rest_shape_of
 
-        found = detect(names, parents, shape=rest_shape_of(obj))
+        pos, tip = rest_shape_of(obj)
+        found = _detect_shaped_cached(names, parents, pos.tobytes(), tip.tobytes())
     return found
+
+
+@lru_cache(maxsize=32)
+def _detect_shaped_cached(names: tuple[str, ...], parents: tuple[int, ...], pos: bytes,
+                          tip: bytes) -> Detection:
+    """``detect`` with the rest pose's shape (positions [N, 3] as float64 bytes): the panel
+    redraws often, the mapping by shape changes only when the rest pose does."""
+    import numpy as np
+
+    return detect(names, parents, shape=(np.frombuffer(pos).reshape(-1, 3),
+                                         np.frombuffer(tip).reshape(-1, 3)))
 
 
 def current_bones(obj) -> dict[str, str]:

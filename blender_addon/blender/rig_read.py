@@ -8,8 +8,6 @@ static parent). Constraints and drivers are not evaluated.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from ..core.rotations import matrix_from_quat
@@ -65,61 +63,65 @@ def _evaluate(fcs: dict, path: str, width: int, frames: np.ndarray, default) -> 
     return out
 
 
-def _bone_key_frames(obj, action, slot) -> Callable[[str, str], np.ndarray]:
-    """``frames_of(bone, hips)``: the rounded frames holding a key on the bone's rotation (and
-    on its location when it is ``hips``), from one pass over the action's curves."""
-    by_path: dict[str, list[np.ndarray]] = {}
-    for (path, _), fc in action_io.curve_map(action, slot).items():
-        by_path.setdefault(path, []).append(action_io.key_frames(fc))
+class ActionKeys:
+    """The key frames of an action's pose-bone curves, from one pass over them (the panel
+    asks on every redraw): per bone, per canonical joint, per control of a control rig."""
 
-    def frames_of(name: str, hips: str) -> np.ndarray:
-        paths = [bone_path(name, rotation_property(obj.pose.bones[name].rotation_mode))]
+    def __init__(self, obj, action, slot):
+        self.obj = obj
+        self.by_path: dict[str, list[np.ndarray]] = {}
+        for (path, _), fc in action_io.curve_map(action, slot).items():
+            self.by_path.setdefault(path, []).append(np.round(action_io.key_frames(fc), 3))
+
+    def _frames(self, paths) -> np.ndarray:
+        return np.concatenate([np.empty(0)] + [f for p in paths for f in self.by_path.get(p, [])])
+
+    def frames_of(self, name: str, hips: str) -> np.ndarray:
+        """Frames holding a key on the bone's rotation (and its location when it is ``hips``)."""
+        paths = [bone_path(name, rotation_property(self.obj.pose.bones[name].rotation_mode))]
         if name == hips:
             paths.append(bone_path(name, "location"))
-        return np.round(np.concatenate([np.empty(0)] + [f for p in paths
-                                                        for f in by_path.get(p, [])]), 3)
+        return self._frames(paths)
 
-    return frames_of
+    def key_frames(self, bones: list[str], hips: str) -> np.ndarray:
+        """Sorted frames holding a key on the rotation of ``bones`` or the location of
+        ``hips``."""
+        return np.unique(np.concatenate([np.empty(0)] + [self.frames_of(b, hips) for b in bones]))
 
+    def any_pose_key_frames(self) -> np.ndarray:
+        """Sorted frames holding a key on any pose-bone channel (a control rig's controls)."""
+        return np.unique(self._frames([p for p in self.by_path if p.startswith("pose.bones[")]))
 
-def keyed_joints(obj, action, slot, bones: dict[str, str], frames: np.ndarray) -> np.ndarray:
-    """[K, J] bool: which canonical joints (``bones``: joint -> bone) hold a key at each of
-    ``frames`` (a rotation key; the hips also a location key). A joint no bone maps counts as
-    set everywhere."""
-    from ..core.skeleton import JOINT_NAMES
+    def keyed_joints(self, bones: dict[str, str], frames: np.ndarray) -> np.ndarray:
+        """[K, J] bool: which canonical joints (``bones``: joint -> bone) hold a key at each of
+        ``frames`` (a rotation key; the hips also a location key). A joint no bone maps counts
+        as set everywhere."""
+        from ..core.skeleton import JOINT_NAMES
 
-    frames_of = _bone_key_frames(obj, action, slot)
-    frames = np.round(np.asarray(frames, dtype=np.float64), 3)
-    out = np.ones((len(frames), len(JOINT_NAMES)), dtype=bool)
-    for j, joint in enumerate(JOINT_NAMES):
-        if joint in bones:
-            out[:, j] = np.isin(frames, frames_of(bones[joint], bones.get("Hips", "")))
-    return out
+        frames = np.round(np.asarray(frames, dtype=np.float64), 3)
+        out = np.ones((len(frames), len(JOINT_NAMES)), dtype=bool)
+        for j, joint in enumerate(JOINT_NAMES):
+            if joint in bones:
+                out[:, j] = np.isin(frames, self.frames_of(bones[joint], bones.get("Hips", "")))
+        return out
 
-
-def control_keyed_joints(obj, action, slot, rig, frames: np.ndarray) -> np.ndarray:
-    """[K, J] bool for a control rig (``control_logic.ControlRig``): a joint is set at a frame
-    where its control holds a rotation key, the hips also where the root control holds one (or
-    a location key). A frame with a transform key on any other control (an IK target, a pole)
-    sets joints no table here names, so it counts as a full key; custom properties (the IK/FK
-    switches) set none."""
-    by_control = {joint: rig.controls[bone] for joint, bone in rig.bones.items()}
-    frames = np.round(np.asarray(frames, dtype=np.float64), 3)
-    out = keyed_joints(obj, action, slot, by_control, frames)
-    out[:, 0] |= keyed_joints(obj, action, slot, {"Hips": rig.root_control}, frames)[:, 0]
-    known = set(by_control.values()) | {rig.root_control}
-    for (path, _), fc in action_io.curve_map(action, slot).items():
-        bone = path[len('pose.bones["'):].partition('"]')[0] if path.startswith(
-            'pose.bones["') else None
-        if bone is not None and bone not in known and '"][' not in path:
-            out[np.isin(frames, np.round(action_io.key_frames(fc), 3))] = True
-    return out
-
-
-def key_frames(obj, action, slot, bones: list[str], hips: str) -> np.ndarray:
-    """Sorted frames holding a key on the rotation of ``bones`` or the location of ``hips``."""
-    frames_of = _bone_key_frames(obj, action, slot)
-    return np.unique(np.concatenate([np.empty(0)] + [frames_of(b, hips) for b in bones]))
+    def control_keyed_joints(self, rig, frames: np.ndarray) -> np.ndarray:
+        """[K, J] bool for a control rig (``control_logic.ControlRig``): a joint is set at a
+        frame where its control holds a rotation key, the hips also where the root control
+        holds one (or a location key). A frame with a transform key on any other control (an
+        IK target, a pole) sets joints no table here names, so it counts as a full key; custom
+        properties (the IK/FK switches) set none."""
+        by_control = {joint: rig.controls[bone] for joint, bone in rig.bones.items()}
+        frames = np.round(np.asarray(frames, dtype=np.float64), 3)
+        out = self.keyed_joints(by_control, frames)
+        out[:, 0] |= np.isin(frames, self.frames_of(rig.root_control, rig.root_control))
+        known = set(by_control.values()) | {rig.root_control}
+        for path in self.by_path:
+            bone = path[len('pose.bones["'):].partition('"]')[0] if path.startswith(
+                'pose.bones["') else None
+            if bone is not None and bone not in known and '"][' not in path:
+                out[np.isin(frames, self._frames([path]))] = True
+        return out
 
 
 def object_matrices(obj, fcs: dict, frames: np.ndarray) -> np.ndarray:
