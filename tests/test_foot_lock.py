@@ -18,6 +18,13 @@ from blender_addon.core.rotations import axis_angle_from_quat
 from blender_addon.core.skeleton import JOINT_INDEX, JOINT_NAMES
 
 
+def _walk_keys(frames: int):
+    """Keys every 1 s on the first ``frames`` (30 fps) of a real walk."""
+    clip = load_bvh_clip(BANDAI_WALK).clip.resampled(30.0)
+    return keys_every(replace(clip, root_pos_m=clip.root_pos_m[:frames],
+                              local_quat_wxyz=clip.local_quat_wxyz[:frames]), 1.0)
+
+
 def test_a_sliding_point_is_held_at_its_median_and_faded_in_and_out():
     xy = np.stack([np.linspace(0.0, 0.9, 10), np.zeros(10)], axis=1)
     contact = np.zeros(10, dtype=bool)
@@ -37,10 +44,7 @@ def test_a_sliding_point_is_held_at_its_median_and_faded_in_and_out():
 
 
 def test_the_learned_references_stance_feet_stop_sliding_and_nothing_else_moves():
-    clip = load_bvh_clip(BANDAI_WALK).clip.resampled(30.0)
-    clip = replace(clip, root_pos_m=clip.root_pos_m[:121],
-                   local_quat_wxyz=clip.local_quat_wxyz[:121])
-    keys = keys_every(clip, 1.0)
+    keys = _walk_keys(121)
     result = KinematicModel(DEFAULT_KINEMATIC_FILE).inbetween(keys)
     fixed = np.zeros(result.clip.num_frames, dtype=bool)
     fixed[::30] = True
@@ -73,9 +77,7 @@ def test_the_planner_can_follow_the_learned_motion_with_its_stance_feet_held():
     from blender_addon.core.planner import PlannerConfig
     from blender_addon.core.request import InbetweenRequest, prepare
 
-    clip = load_bvh_clip(BANDAI_WALK).clip.resampled(30.0)
-    clip = replace(clip, root_pos_m=clip.root_pos_m[:91], local_quat_wxyz=clip.local_quat_wxyz[:91])
-    keys = keys_every(clip, 1.0)
+    keys = _walk_keys(91)
     held = prepare(InbetweenRequest(keys, planner_config=PlannerConfig(lock_feet=True))).reference
     free = prepare(InbetweenRequest(keys)).reference
     legs = [JOINT_INDEX[f"{n}_{s}"] for n in ("UpperLeg", "LowerLeg", "Foot") for s in "LR"]
@@ -86,9 +88,7 @@ def test_the_planner_can_follow_the_learned_motion_with_its_stance_feet_held():
 
 
 def test_the_kinematic_preview_holds_the_feet_as_the_planners_reference_does():
-    clip = load_bvh_clip(BANDAI_WALK).clip.resampled(30.0)
-    clip = replace(clip, root_pos_m=clip.root_pos_m[:91], local_quat_wxyz=clip.local_quat_wxyz[:91])
-    keys = keys_every(clip, 1.0)
+    keys = _walk_keys(91)
     model = KinematicModel(DEFAULT_KINEMATIC_FILE)
     free, held = model.inbetween(keys), model.inbetween(keys, lock_feet=True)
     fixed = np.zeros(free.clip.num_frames, dtype=bool)

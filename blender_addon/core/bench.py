@@ -58,15 +58,22 @@ def physics_step_us(seconds: float) -> float:
     return (time.perf_counter() - t0) / steps * 1e6
 
 
-def inbetween_10s_seconds() -> float:
+def _demo_keys(motion_s: float = 10.0):
+    """Keys every 1 s on the first ``motion_s`` of the demo clip."""
     from .clip import load_bvh_clip
-    from .engine import inbetween
     from .keyframes import keys_every
 
     clip = load_bvh_clip(DEMO_CLIP).clip
-    clip = clip.__class__(clip.root_pos_m[:301], clip.local_quat_wxyz[:301], clip.fps,
+    n = int(round(motion_s * clip.fps)) + 1
+    clip = clip.__class__(clip.root_pos_m[:n], clip.local_quat_wxyz[:n], clip.fps,
                           clip.skeleton, clip.name)
-    keys = keys_every(clip, 1.0)
+    return keys_every(clip, 1.0)
+
+
+def inbetween_10s_seconds() -> float:
+    from .engine import inbetween
+
+    keys = _demo_keys()
     return _best_of(lambda: inbetween(keys))
 
 
@@ -87,14 +94,9 @@ def bvh_parse_seconds() -> float:
 
 
 def kinematic_inbetween_10s_seconds() -> float:
-    from .clip import load_bvh_clip
-    from .keyframes import keys_every
     from .kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
 
-    clip = load_bvh_clip(DEMO_CLIP).clip
-    clip = clip.__class__(clip.root_pos_m[:301], clip.local_quat_wxyz[:301], clip.fps,
-                          clip.skeleton, clip.name)
-    keys = keys_every(clip, 1.0)
+    keys = _demo_keys()
     model = KinematicModel(DEFAULT_KINEMATIC_FILE)
     model.inbetween(keys)  # the first call pays onnxruntime's warm-up
     return _best_of(lambda: model.inbetween(keys))
@@ -136,15 +138,9 @@ def planner_figures(motion_s: float = 10.0) -> dict:
     """The planner at its default budget on the first ``motion_s`` of the demo clip (keys every
     1 s, the learned reference): physics steps and wall seconds per second of motion, and its
     rate as a share of the raw rollout rate of the same shape."""
-    from .clip import load_bvh_clip
-    from .keyframes import keys_every
     from .request import InbetweenRequest, run
 
-    clip = load_bvh_clip(DEMO_CLIP).clip
-    n = int(round(motion_s * clip.fps)) + 1
-    clip = clip.__class__(clip.root_pos_m[:n], clip.local_quat_wxyz[:n], clip.fps,
-                          clip.skeleton, clip.name)
-    keys = keys_every(clip, 1.0)
+    keys = _demo_keys(motion_s)
     t0 = time.perf_counter()
     *_, result = run(InbetweenRequest(keys))
     wall = time.perf_counter() - t0

@@ -14,7 +14,14 @@ from pathlib import Path
 import numpy as np
 
 from .bvh import BvhMotion, detect_unit_scale_m, detect_up_axis, read_bvh
-from .retarget import RigMap, SourceSkeleton, build_rig_map, from_canonical, to_canonical
+from .retarget import (
+    RigMap,
+    SourceSkeleton,
+    build_rig_map,
+    from_canonical,
+    rotation_error_deg,
+    to_canonical,
+)
 from .rig_names import CALIBRATION_POSES, resolve_mapping
 from .rig_shape import rest_shape_z_up
 from .rotations import quat_conj, quat_identity, quat_rotate, quat_slerp
@@ -95,8 +102,7 @@ class CanonicalClip:
         q = self.local_quat_wxyz
         if len(q) < 8:
             return 0
-        dot = np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=-1)), 0.0, 1.0)
-        step_deg = np.degrees(2.0 * np.arccos(dot)).max(axis=1)  # [T-1] largest joint turn
+        step_deg = rotation_error_deg(q[:-1], q[1:]).max(axis=1)  # [T-1] largest joint turn
         lead = 0
         for n in range(3):
             if step_deg[n] > jump_deg and np.median(step_deg[n + 1:]) < step_deg[n] / 5.0:

@@ -25,17 +25,12 @@ from .rotations import (
     quat_rotate,
 )
 from .skeleton import JOINT_INDEX, PARENTS
+from .support import true_runs
 
 TAPER_FRAMES = 1
 # A contact whose foot would have to move further than this to hold still is no stance the
 # motion makes (a shuffle, a slide the model predicts as contact): it is left as it is.
 MAX_HOLD_M = 0.15
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[start, end] (inclusive) of each run of True."""
-    edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
 
 
 def pin_offsets_xy(point_xy: np.ndarray, contact: np.ndarray, fixed: np.ndarray,
@@ -49,7 +44,8 @@ def pin_offsets_xy(point_xy: np.ndarray, contact: np.ndarray, fixed: np.ndarray,
     offset = np.zeros_like(point_xy)
     weight = np.zeros(len(point_xy))
     fixed_at = np.flatnonzero(fixed)
-    for a, b in _runs(contact):
+    for a, stop in true_runs(contact):
+        b = stop - 1  # the contact's last frame
         if b - a < 1:
             continue
         t = np.arange(a, b + 1)

@@ -18,14 +18,19 @@ TILTED_DEG = 45.0  # ... or the chest leaning further than this from upright ...
 MIN_STRETCH_S = 0.3  # ... for this long at least
 
 
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end) indices, the end exclusive, of each run of True in ``mask`` [T]."""
+    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    edges = np.flatnonzero(np.diff(m.astype(int)))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
 def stretches(mask: np.ndarray, hz: float,
               min_s: float = MIN_STRETCH_S) -> list[tuple[float, float]]:
     """(start, end) seconds of the runs of True in ``mask`` [T] (one value per 1/hz) that last
     at least ``min_s``."""
-    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
-    edges = np.flatnonzero(np.diff(m.astype(int)))
     out = []
-    for a, b in zip(edges[::2], edges[1::2]):
+    for a, b in true_runs(mask):
         if (b - a) / hz >= min_s - 1e-9:
             out.append((round(a / hz, 3), round(b / hz, 3)))
     return out
