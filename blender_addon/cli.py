@@ -84,7 +84,7 @@ def run_kinematic_cli(args: argparse.Namespace) -> int:
     write_bvh(out, args.out)
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.count} keys; "
+    print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.num_frames} keys; "
           f"{model.name} (kinematic, no physics); {result.model_time_s:.3f} s")
     if args.report:
         args.report.write_text(json.dumps({
@@ -168,7 +168,7 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
             spans = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in report[key])
             print(f"warning: {what} at {spans}", file=sys.stderr)
     falls = ", ".join(f"{t:.2f} s" for t in rep.fall_times_s) or "none"
-    print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.count} keys; "
+    print(f"{args.out}: {out.num_frames} frames at {out.fps:.4g} fps from {keys.num_frames} keys; "
           f"{rep.controller} ({report['reference']} reference); falls: {falls}; mean key error "
           f"{report['mean_key_mpjpe_m'] * 100:.1f} cm; {rep.wall_time_s:.2f} s")
     return 0

@@ -17,19 +17,19 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from blender_addon.core.clip import CanonicalClip, load_bvh_clip, without_bind_pose  # noqa: E402
+from blender_addon.core.clip import load_bvh_clip  # noqa: E402
 from blender_addon.core.defaults import default_humanoid  # noqa: E402
 from blender_addon.core.engine import inbetween_result  # noqa: E402
 from blender_addon.core.keyframes import keys_every  # noqa: E402
 from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE  # noqa: E402
 from blender_addon.core.metrics import motion_metrics  # noqa: E402
+from blender_addon.core.motion import without_bind_pose  # noqa: E402
 from blender_addon.core.planner import PlannerConfig  # noqa: E402
 from blender_addon.core.reference import slerp_reference  # noqa: E402
 from blender_addon.core.request import InbetweenRequest, RandomPushes, run  # noqa: E402
@@ -40,8 +40,7 @@ def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
     clip = without_bind_pose(load_bvh_clip(path).clip)
     if seconds is not None:
         n = min(clip.num_frames, int(round(seconds * clip.fps)) + 1)
-        clip = replace(clip, root_pos_m=clip.root_pos_m[:n],
-                       local_quat_wxyz=clip.local_quat_wxyz[:n])
+        clip = clip.cut(0, n)
     keys = keys_every(clip, 1.0)
     humanoid = default_humanoid()
     request = InbetweenRequest(
@@ -56,8 +55,7 @@ def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
     got = motion_metrics(res.clip.resampled(30.0), humanoid, keys, truth)
     mocap = motion_metrics(truth, humanoid)
     slerp = slerp_reference(keys, 30.0)
-    slerp_clip = CanonicalClip(slerp.root_pos_m, slerp.local_quat_wxyz, 30.0, clip.skeleton)
-    slerp_m = motion_metrics(slerp_clip, humanoid, keys, truth)
+    slerp_m = motion_metrics(slerp, humanoid, keys, truth)
     return {"clip": path.stem, "duration_s": keys.duration_s, "reference": kind,
             "fell": res.report.fell, "fall_times_s": rep["fall_times_s"],
             "key_mpjpe_m": got["key_mpjpe_m"], "key_root_error_m": got["key_root_error_m"],

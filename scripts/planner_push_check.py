@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--kinematic-model", type=Path, default=DEFAULT_KINEMATIC_FILE)
     args = p.parse_args(argv)
     clip = load_bvh_clip(args.clip).clip
-    clip = replace(clip, root_pos_m=clip.root_pos_m[:61], local_quat_wxyz=clip.local_quat_wxyz[:61])
+    clip = clip.cut(0, 61)
     keys = keys_every(clip, 1.0)
     model = str(args.kinematic_model)
     for name, request in (

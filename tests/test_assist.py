@@ -8,7 +8,8 @@ from fixture_paths import BANDAI_10S, DATA
 
 from blender_addon.core.clip import load_bvh_clip
 from blender_addon.core.engine import inbetween
-from blender_addon.core.keyframes import Keyframes, keys_every
+from blender_addon.core.keyframes import keys_every
+from blender_addon.core.motion import Motion
 from blender_addon.core.rotations import axis_angle_from_quat, quat_conj, quat_mul
 from blender_addon.core.sim import Push
 
@@ -102,7 +103,7 @@ def test_feasibility_flags_a_key_moved_far_away_and_not_the_real_keys(keys_10s):
     assert clean["infeasible_key_frames"] == []
     root = keys_10s.root_pos_m.copy()
     root[5] += (0.0, 1.5, 0.0)  # the key at frame 150, 1.5 m to the side
-    edited = Keyframes(keys_10s.times_s, root, keys_10s.local_quat_wxyz, keys_10s.skeleton)
+    edited = Motion(keys_10s.times_s, root, keys_10s.local_quat_wxyz, keys_10s.skeleton)
     report = inbetween(edited, assist=1.0).report.to_dict()
     assert 150 in report["infeasible_key_frames"]
     text = next(f["suggestion"] for f in report["feasibility"] if f["end_frame"] == 150)
@@ -112,7 +113,7 @@ def test_feasibility_flags_a_key_moved_far_away_and_not_the_real_keys(keys_10s):
 def test_a_key_too_far_for_a_run_gets_a_later_frame_suggested(keys_10s):
     root = keys_10s.root_pos_m.copy()
     root[3:] += (6.0, 0.0, 0.0)  # everything from frame 90 on, 6 m further: no run covers it
-    edited = Keyframes(keys_10s.times_s, root, keys_10s.local_quat_wxyz, keys_10s.skeleton)
+    edited = Motion(keys_10s.times_s, root, keys_10s.local_quat_wxyz, keys_10s.skeleton)
     item = next(f for f in inbetween(edited).report.to_dict()["feasibility"]
                 if f["end_frame"] == 90)
     assert "farther than a run covers" in item["suggestion"] and "≥ frame" in item["suggestion"]

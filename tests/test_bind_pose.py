@@ -3,12 +3,11 @@ capture) is found and dropped for evaluation; real captures without one lose not
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 from fixture_paths import BANDAI_WALK, CMU_CGSPEED, CMU_FBX
 
-from blender_addon.core.clip import load_bvh_clip, without_bind_pose
+from blender_addon.core.clip import load_bvh_clip
+from blender_addon.core.motion import Motion, without_bind_pose
 from blender_addon.core.rotations import quat_identity
 
 
@@ -30,6 +29,6 @@ def test_captures_that_start_moving_keep_every_frame():
 def test_a_rest_pose_put_before_a_real_walk_is_found():
     walk = load_bvh_clip(BANDAI_WALK).clip
     rest = quat_identity((1, walk.local_quat_wxyz.shape[1]))
-    posed = replace(walk, root_pos_m=np.concatenate([walk.root_pos_m[:1], walk.root_pos_m]),
-                    local_quat_wxyz=np.concatenate([rest, walk.local_quat_wxyz]))
+    posed = Motion.at_rate(np.concatenate([walk.root_pos_m[:1], walk.root_pos_m]),
+                           np.concatenate([rest, walk.local_quat_wxyz]), walk.fps, walk.skeleton)
     assert posed.bind_pose_frames() == 1

@@ -15,15 +15,15 @@ from blender_addon.core.contract import PolicyError, PolicySpec
 from blender_addon.core.controllers import OnnxPolicy
 from blender_addon.core.defaults import expected_spec
 from blender_addon.core.engine import Cancelled, inbetween
-from blender_addon.core.keyframes import KeyframeError, Keyframes, keys_at_times, keys_every
+from blender_addon.core.keyframes import KeyframeError, keys_at_times, keys_every
+from blender_addon.core.motion import Motion
 from blender_addon.core.sim import Push
 
 
 @pytest.fixture(scope="module")
 def keys_3s(bandai_walk):
     clip = bandai_walk.clip
-    short = replace(clip, root_pos_m=clip.root_pos_m[:91],
-                    local_quat_wxyz=clip.local_quat_wxyz[:91])
+    short = clip.cut(0, 91)
     return keys_every(short, 1.0)
 
 
@@ -41,7 +41,7 @@ def test_bad_keys_are_rejected_with_a_reason(bandai_walk, times, message):
     keys = keys_at_times(bandai_walk.clip, np.array([0.0, 1.0, 2.0]))
     n = len(times)
     with pytest.raises(KeyframeError, match=message):
-        Keyframes(np.array(times), keys.root_pos_m[:n], keys.local_quat_wxyz[:n], keys.skeleton)
+        Motion(np.array(times), keys.root_pos_m[:n], keys.local_quat_wxyz[:n], keys.skeleton)
 
 
 def test_same_inputs_and_seed_give_identical_output():

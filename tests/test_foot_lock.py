@@ -4,8 +4,6 @@ knees still bend about their own axis (the simulated knee is a hinge)."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 from fixture_paths import BANDAI_WALK
 
@@ -21,8 +19,7 @@ from blender_addon.core.skeleton import JOINT_INDEX, JOINT_NAMES
 def _walk_keys(frames: int):
     """Keys every 1 s on the first ``frames`` (30 fps) of a real walk."""
     clip = load_bvh_clip(BANDAI_WALK).clip.resampled(30.0)
-    return keys_every(replace(clip, root_pos_m=clip.root_pos_m[:frames],
-                              local_quat_wxyz=clip.local_quat_wxyz[:frames]), 1.0)
+    return keys_every(clip.cut(0, frames), 1.0)
 
 
 def test_a_sliding_point_is_held_at_its_median_and_faded_in_and_out():
@@ -83,7 +80,7 @@ def test_the_planner_can_follow_the_learned_motion_with_its_stance_feet_held():
     legs = [JOINT_INDEX[f"{n}_{s}"] for n in ("UpperLeg", "LowerLeg", "Foot") for s in "LR"]
     assert not np.array_equal(held.local_quat_wxyz[:, legs], free.local_quat_wxyz[:, legs])
     at_key = np.isin(np.round(held.times_s * 30), np.round(keys.times_s * 30))
-    assert at_key.sum() == keys.count
+    assert at_key.sum() == keys.num_frames
     assert np.array_equal(held.local_quat_wxyz[at_key], free.local_quat_wxyz[at_key])
 
 

@@ -17,7 +17,7 @@ from fixture_paths import BANDAI_10S, BANDAI_WALK, DATA
 
 from blender_addon.cli import main
 from blender_addon.core.bvh import read_bvh
-from blender_addon.core.clip import CanonicalClip, load_bvh_clip
+from blender_addon.core.clip import load_bvh_clip
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematic_model import (
     DEFAULT_KINEMATIC_FILE,
@@ -28,6 +28,7 @@ from blender_addon.core.kinematic_model import (
     key_windows,
 )
 from blender_addon.core.kinematics import forward_kinematics
+from blender_addon.core.motion import Motion
 from blender_addon.core.rotations import quat_from_yaw, quat_mul, quat_rotate
 
 TINY = DATA / "kinematic" / "tiny_kinematic.onnx"
@@ -92,7 +93,7 @@ def test_features_do_not_change_when_the_whole_motion_turns_and_moves(ten_s):
     turn = quat_from_yaw(np.array(1.1))
     moved = replace(keys, root_pos_m=quat_rotate(turn, keys.root_pos_m) + [3.0, -2.0, 0.0],
                     local_quat_wxyz=keys.local_quat_wxyz.copy())
-    moved.local_quat_wxyz[:, 0] = quat_mul(np.broadcast_to(turn, (keys.count, 4)),
+    moved.local_quat_wxyz[:, 0] = quat_mul(np.broadcast_to(turn, (keys.num_frames, 4)),
                                            keys.local_quat_wxyz[:, 0])
     a, yaw_a, _ = key_windows(keys)
     b, yaw_b, _ = key_windows(moved)
@@ -176,7 +177,7 @@ def test_cli_kinematic_mode_without_a_model_names_the_missing_file(tmp_path, mon
 @shipped
 def test_shipped_model_in_betweens_every_frame_of_ten_seconds(ten_s):
     model = KinematicModel(DEFAULT_KINEMATIC_FILE)
-    part = CanonicalClip(ten_s.clip.root_pos_m[:301], ten_s.clip.local_quat_wxyz[:301], 30.0,
+    part = Motion.at_rate(ten_s.clip.root_pos_m[:301], ten_s.clip.local_quat_wxyz[:301], 30.0,
                          ten_s.clip.skeleton)
     res = model.inbetween(keys_every(part, 1.0))
     assert res.clip.num_frames == 301 and np.isfinite(res.clip.local_quat_wxyz).all()

@@ -4,16 +4,13 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import numpy as np
-
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.metrics import motion_metrics
+from blender_addon.core.reference import slerp_reference
 
 
 def _slerp_clip(clip, keys):
-    t = np.arange(int(round(keys.times_s[-1] * clip.fps)) + 1) / clip.fps
-    root, rot = keys.sample(t)
-    return replace(clip, root_pos_m=root, local_quat_wxyz=rot)
+    return slerp_reference(keys, clip.fps)
 
 
 def test_mocap_against_itself_has_zero_error_and_little_skate(bandai_walk, default_humanoid):

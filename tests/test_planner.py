@@ -6,8 +6,6 @@ budget come from ``scripts/planner_eval.py`` (the results page).
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import mujoco
 import numpy as np
 import pytest
@@ -28,8 +26,7 @@ from blender_addon.core.sim import Push, SimulationBlowUp
 def _keys(seconds: int):
     clip = load_bvh_clip(BANDAI_10S).clip  # a held-out style (elderly) in the style split
     n = seconds * 30 + 1
-    return keys_every(replace(clip, root_pos_m=clip.root_pos_m[:n],
-                              local_quat_wxyz=clip.local_quat_wxyz[:n]), 1.0)
+    return keys_every(clip.cut(0, n), 1.0)
 
 
 @pytest.fixture(scope="module")

@@ -24,13 +24,12 @@ def keys_3s(bandai_walk):
     from blender_addon.core.keyframes import keys_every
 
     clip = bandai_walk.clip
-    return keys_every(replace(clip, root_pos_m=clip.root_pos_m[:91],
-                              local_quat_wxyz=clip.local_quat_wxyz[:91]), 1.0)
+    return keys_every(clip.cut(0, 91), 1.0)
 
 
 def test_slerp_reference_has_every_frame_and_passes_through_the_keys(keys_3s):
     ref = slerp_reference(keys_3s)
-    assert ref.count == 91 and np.allclose(np.diff(ref.times_s), 1 / 30)
+    assert ref.num_frames == 91 and np.allclose(np.diff(ref.times_s), 1 / 30)
     at_keys = np.round((keys_3s.times_s - keys_3s.times_s[0]) * 30).astype(int)
     np.testing.assert_allclose(ref.root_pos_m[at_keys], keys_3s.root_pos_m, atol=1e-9)
 
@@ -38,7 +37,7 @@ def test_slerp_reference_has_every_frame_and_passes_through_the_keys(keys_3s):
 def test_kinematic_reference_differs_from_slerp_between_the_keys_only(keys_3s):
     learned = kinematic_reference(keys_3s, KinematicModel(TINY_KINEMATIC))
     slerp = slerp_reference(keys_3s)
-    assert learned.count == slerp.count
+    assert learned.num_frames == slerp.num_frames
     gap = np.abs(learned.local_quat_wxyz - slerp.local_quat_wxyz).max(axis=(1, 2))
     np.testing.assert_allclose(gap[[0, 30, 60, 90]], 0.0, atol=1e-6)
     assert gap[10:20].max() > 1e-4
@@ -57,7 +56,7 @@ def test_a_tracking_policy_gets_the_slerp_unless_given_a_reference(tmp_path, key
     learned = inbetween(keys_3s, controller=policy, humanoid=default_humanoid,
                         reference=kinematic_reference(keys_3s, KinematicModel(TINY_KINEMATIC)))
     assert not np.allclose(learned.sim_clip.local_quat_wxyz, auto.sim_clip.local_quat_wxyz)
-    assert len(learned.report.keys) == keys_3s.count  # reported against the user's keys
+    assert len(learned.report.keys) == keys_3s.num_frames  # reported against the user's keys
 
 
 def test_a_keys_policy_ignores_a_reference(tmp_path, keys_3s, default_humanoid):

@@ -6,8 +6,6 @@ in-betweened end to end by the CLI."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 from fixture_paths import BANDAI_WALK
@@ -31,7 +29,7 @@ def _walk_on(name: str, tmp_path):
     loaded = load_bvh_clip(rest)
     walk = load_bvh_clip(BANDAI_WALK).clip.resampled(30.0)
     n = 91
-    walk = replace(walk, root_pos_m=walk.root_pos_m[:n], local_quat_wxyz=walk.local_quat_wxyz[:n])
+    walk = walk.cut(0, n)
     path = tmp_path / f"{name}.bvh"
     write_bvh(bvh_from_canonical(loaded, walk), path)
     return loaded, walk, path

@@ -3,8 +3,6 @@ not only falls."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 from fixture_paths import BANDAI_10S
 
@@ -34,8 +32,7 @@ def test_the_mocap_walk_stands_upright_and_a_lying_body_does_not():
 def test_a_key_tracker_held_up_by_the_assist_is_reported_carried_though_it_never_falls():
     clip = load_bvh_clip(BANDAI_10S).clip
     n = 4 * 30 + 1
-    keys = keys_every(replace(clip, root_pos_m=clip.root_pos_m[:n],
-                              local_quat_wxyz=clip.local_quat_wxyz[:n]), 1.0)
+    keys = keys_every(clip.cut(0, n), 1.0)
     carried = inbetween(keys, assist=1.0).report.to_dict()
     assert carried["fall_times_s"] == []
     assert carried["carried_by_assist_s"] and carried["carried_by_assist_s"][-1][1] == 4.0

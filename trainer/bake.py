@@ -40,13 +40,13 @@ def bake_clip(name: str, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
               interval_s: float, budget: int, seed: int, kinematic_file: str | None,
               lock_feet: bool = False) -> dict:
     """Plan one clip (on the default humanoid, 30 fps); the arrays and figures to store."""
-    from blender_addon.core.clip import CanonicalClip
     from blender_addon.core.defaults import default_humanoid
     from blender_addon.core.keyframes import keys_every
+    from blender_addon.core.motion import Motion
     from blender_addon.core.planner import PlannerConfig
     from blender_addon.core.request import InbetweenRequest, run
 
-    clip = CanonicalClip(root_pos_m, local_quat_wxyz, 30.0, default_humanoid().skeleton, name)
+    clip = Motion.at_rate(root_pos_m, local_quat_wxyz, 30.0, default_humanoid().skeleton, name)
     keys = keys_every(clip, interval_s)
     t0 = time.perf_counter()
     config = PlannerConfig(samples=budget, lock_feet=lock_feet)

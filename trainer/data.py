@@ -71,13 +71,14 @@ def _bvh_files(folder: Path, recursive: bool = False) -> list[Path]:
 def retarget_folder(folder: str | Path, rig: str = "auto", min_frames: int = 31,
                     progress: Callable | None = None, recursive: bool = False) -> ClipSet:
     """Every BVH in ``folder`` (and its subfolders if ``recursive``) on the default humanoid at
-    30 fps, without a leading exported bind pose (``CanonicalClip.bind_pose_frames``: CMU's
+    30 fps, without a leading exported bind pose (``Motion.bind_pose_frames``: CMU's
     FBX exports start with the T-pose); unreadable or unmappable clips are skipped with the
     reason. Raises :class:`DataError` if none is usable."""
     from blender_addon.core.bvh import BvhError
-    from blender_addon.core.clip import load_bvh_clip, without_bind_pose
+    from blender_addon.core.clip import load_bvh_clip
     from blender_addon.core.defaults import default_humanoid
     from blender_addon.core.keyframes import KeyframeError
+    from blender_addon.core.motion import without_bind_pose
     from blender_addon.core.rig_names import RigMappingError
 
     target = default_humanoid().skeleton

@@ -175,7 +175,7 @@ class InbetweenEnv(VecEnv):
     def _key_root(self, t: np.ndarray, ids) -> tuple[np.ndarray, np.ndarray]:
         """The keys' root at episode step ``t`` of episodes ``ids``: position (linear) [k, 3]
         and world rotation (slerp) [k, 4], as the engine's assist follows
-        ``Keyframes.sample``."""
+        ``Motion.sample``."""
         a, b, w = self._key_span(t, ids)
         bank = self.bank
         pos = bank.root_pos_m[a] * (1 - w)[:, None] + bank.root_pos_m[b] * w[:, None]

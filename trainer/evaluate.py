@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from blender_addon.core.clip import CanonicalClip
 from blender_addon.core.defaults import default_humanoid
 from blender_addon.core.engine import inbetween_result
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematics import QposLayout
+from blender_addon.core.motion import Motion
 from blender_addon.core.request import InbetweenRequest, RandomPushes, load_policy, run
 
 from .data import ClipSet, held_out_names, load_clips, load_cmu, read_split
@@ -60,7 +60,7 @@ def parse_pushes(spec: str | None):
 def run_clip(name, root, rot, fields, interval_s, pushes, push_seed, seed, model, layout,
              assist=0.0, reference="slerp", kinematic_model=None):
     humanoid = default_humanoid()
-    clip = CanonicalClip(root, rot, 30.0, humanoid.skeleton, name)
+    clip = Motion.at_rate(root, rot, 30.0, humanoid.skeleton, name)
     keys = keys_every(clip, interval_s)
     key_frames = np.round(keys.times_s * 30).astype(int)
     request = InbetweenRequest(

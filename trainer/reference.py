@@ -145,9 +145,9 @@ def kinematic_motion(clips: ClipSet, model_path: str, interval_s: float, skeleto
     """Each clip as the learned in-betweener (``core.kinematic_model``) makes it from keys every
     ``interval_s`` from its first frame (as the add-on and ``trainer evaluate --reference
     kinematic`` make them); frames after the last key stay the mocap's."""
-    from blender_addon.core.clip import CanonicalClip
     from blender_addon.core.keyframes import keys_every
     from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
+    from blender_addon.core.motion import Motion
     from blender_addon.core.reference import kinematic_reference
 
     learned = KinematicModel(model_path or DEFAULT_KINEMATIC_FILE)
@@ -155,7 +155,7 @@ def kinematic_motion(clips: ClipSet, model_path: str, interval_s: float, skeleto
     work = range(len(clips))
     for i in (progress(work) if progress else work):
         root, rot = clips.root_pos_m[i].copy(), clips.local_quat_wxyz[i].copy()
-        keys = keys_every(CanonicalClip(root, rot, float(CONTROL_FPS), skeleton, ""), interval_s)
+        keys = keys_every(Motion.at_rate(root, rot, float(CONTROL_FPS), skeleton, ""), interval_s)
         ref = kinematic_reference(keys, learned, float(CONTROL_FPS))
         n = min(len(ref.root_pos_m), len(root))
         root[:n], rot[:n] = ref.root_pos_m[:n], ref.local_quat_wxyz[:n]

@@ -15,7 +15,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..core.clip import _planted_foot
-from ..core.keyframes import Keyframes, partial_keys
+from ..core.keyframes import partial_keys
+from ..core.motion import Motion
 from ..core.retarget import RigMap, SourceSkeleton, build_rig_map, from_canonical, to_canonical
 from ..core.rig_names import (
     CALIBRATION_POSES,
@@ -117,14 +118,14 @@ def canonical_pose(mapped: MappedRig, samples: PoseSamples) -> tuple[np.ndarray,
 
 
 def keyframes_from_samples(mapped: MappedRig, keys: PoseSamples, fps: float,
-                           joint_set: np.ndarray | None = None) -> Keyframes:
-    """The keys as canonical ``Keyframes``, times from the first key (raises KeyframeError);
+                           joint_set: np.ndarray | None = None) -> Motion:
+    """The keys as canonical ``Motion``, times from the first key (raises KeyframeError);
     ``joint_set`` [K, J]: which joints each key sets (``partial_keys`` fills the rest)."""
     root, local = canonical_pose(mapped, keys)
     times = (np.asarray(keys.frames, dtype=np.float64) - keys.frames[0]) / fps
     if joint_set is not None and not np.all(joint_set):
         return partial_keys(times, root, local, mapped.rig_map.skeleton, joint_set)
-    return Keyframes(times, root, local, mapped.rig_map.skeleton)
+    return Motion(times, root, local, mapped.rig_map.skeleton)
 
 
 def pose_from_canonical(mapped: MappedRig, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,

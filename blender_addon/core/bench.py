@@ -65,9 +65,7 @@ def _demo_keys(motion_s: float = 10.0):
 
     clip = load_bvh_clip(DEMO_CLIP).clip
     n = int(round(motion_s * clip.fps)) + 1
-    clip = clip.__class__(clip.root_pos_m[:n], clip.local_quat_wxyz[:n], clip.fps,
-                          clip.skeleton, clip.name)
-    return keys_every(clip, 1.0)
+    return keys_every(clip.cut(0, n), 1.0)
 
 
 def inbetween_10s_seconds() -> float:

@@ -14,106 +14,18 @@ from pathlib import Path
 import numpy as np
 
 from .bvh import BvhMotion, detect_unit_scale_m, detect_up_axis, read_bvh
+from .motion import Motion
 from .retarget import (
     RigMap,
     SourceSkeleton,
     build_rig_map,
     from_canonical,
-    rotation_error_deg,
     to_canonical,
 )
 from .rig_names import CALIBRATION_POSES, resolve_mapping
 from .rig_shape import rest_shape_z_up
-from .rotations import quat_conj, quat_identity, quat_rotate, quat_slerp
-from .skeleton import JOINT_INDEX, Skeleton
-
-
-def sample_pose(times_s: np.ndarray, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
-                t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A motion sampled at increasing ``times_s`` [N], read at times ``t_s`` [M] (clamped to
-    its span): root positions [M, 3] (linear) and local rotations [M, J, 4] (slerp). The one
-    interpolation of keys, references and clips."""
-    times = np.asarray(times_s, dtype=np.float64)
-    t = np.clip(np.asarray(t_s, dtype=np.float64), times[0], times[-1])
-    if len(times) == 1:
-        return (np.repeat(root_pos_m[:1], len(t), axis=0),
-                np.repeat(local_quat_wxyz[:1], len(t), axis=0))
-    nxt = np.clip(np.searchsorted(times, t, side="right"), 1, len(times) - 1)
-    cur = nxt - 1
-    w = np.clip((t - times[cur]) / (times[nxt] - times[cur]), 0.0, 1.0)
-    root = root_pos_m[cur] * (1 - w)[:, None] + root_pos_m[nxt] * w[:, None]
-    return root, quat_slerp(local_quat_wxyz[cur], local_quat_wxyz[nxt], w[:, None])
-
-
-def without_bind_pose(clip: CanonicalClip) -> CanonicalClip:
-    """The clip from its first frame of motion (``CanonicalClip.bind_pose_frames``)."""
-    n = clip.bind_pose_frames()
-    return clip if n == 0 else replace(clip, root_pos_m=clip.root_pos_m[n:],
-                                       local_quat_wxyz=clip.local_quat_wxyz[n:])
-
-
-def root_on_skeleton(root_pos_m: np.ndarray, src: Skeleton, target: Skeleton) -> np.ndarray:
-    """A root path [T, 3] for a character of other proportions: scaled with the leg length, its
-    height measured above the planted ankle, so both characters' soles meet the floor at the
-    same moments."""
-    ratio = target.leg_length_m() / src.leg_length_m()
-    root = root_pos_m * ratio
-    root[:, 2] = target.ankle_height_m() + (root_pos_m[:, 2] - src.ankle_height_m()) * ratio
-    return root
-
-
-@dataclass(frozen=True)
-class CanonicalClip:
-    """A dense canonical motion. ``root_pos_m`` Shape [T, 3]; ``local_quat_wxyz`` [T, J, 4]."""
-
-    root_pos_m: np.ndarray
-    local_quat_wxyz: np.ndarray
-    fps: float
-    skeleton: Skeleton
-    name: str = ""
-
-    @property
-    def num_frames(self) -> int:
-        return int(self.root_pos_m.shape[0])
-
-    @property
-    def duration_s(self) -> float:
-        return (self.num_frames - 1) / self.fps
-
-    @property
-    def times_s(self) -> np.ndarray:
-        return np.arange(self.num_frames) / self.fps
-
-    def sample(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Root positions and local rotations at arbitrary times (linear / slerp)."""
-        return sample_pose(self.times_s, self.root_pos_m, self.local_quat_wxyz, times_s)
-
-    def resampled(self, fps: float) -> CanonicalClip:
-        if abs(fps - self.fps) < 1e-9:
-            return self
-        n = int(np.floor(self.duration_s * fps + 1e-6)) + 1
-        root, rot = self.sample(np.arange(n) / fps)
-        return replace(self, root_pos_m=root, local_quat_wxyz=rot, fps=float(fps))
-
-    def bind_pose_frames(self, jump_deg: float = 45.0) -> int:
-        """How many leading frames are no part of the motion: an exported bind pose (FBX
-        exports often start with the T-pose), a frame some joint leaves by more than
-        ``jump_deg`` for the next while the rest of the clip moves under a fifth of that."""
-        q = self.local_quat_wxyz
-        if len(q) < 8:
-            return 0
-        step_deg = rotation_error_deg(q[:-1], q[1:]).max(axis=1)  # [T-1] largest joint turn
-        lead = 0
-        for n in range(3):
-            if step_deg[n] > jump_deg and np.median(step_deg[n + 1:]) < step_deg[n] / 5.0:
-                lead = n + 1
-        return lead
-
-    def on_skeleton(self, target: Skeleton) -> CanonicalClip:
-        """The same motion for a character of other proportions: rotations carry over, the
-        root path as ``root_on_skeleton``."""
-        return replace(self, root_pos_m=root_on_skeleton(self.root_pos_m, self.skeleton, target),
-                       skeleton=target)
+from .rotations import quat_conj, quat_identity, quat_rotate
+from .skeleton import JOINT_INDEX
 
 
 @dataclass(frozen=True)
@@ -121,7 +33,7 @@ class LoadedBvh:
     motion: BvhMotion
     source: SourceSkeleton
     rig_map: RigMap
-    clip: CanonicalClip
+    clip: Motion
     hips_joint: int  # BVH joint that carries the root translation
 
 
@@ -181,13 +93,13 @@ def load_bvh_clip(path: str | Path, rig: str = "auto", up_axis: str | None = Non
     fps = motion.fps
     if abs(fps - round(fps)) < 1e-3 * fps:  # "Frame Time: 0.0333333" means 30 fps
         fps = float(round(fps))
-    clip = CanonicalClip(root, local, fps, rm.skeleton, Path(path).stem)
+    clip = Motion.at_rate(root, local, fps, rm.skeleton, Path(path).stem)
     hips = rm.bone_index[0]
     carrier = hips if any("position" in c for c in motion.joints[hips].channels) else 0
     return LoadedBvh(motion, src, rm, clip, carrier)
 
 
-def bvh_from_canonical(loaded: LoadedBvh, clip: CanonicalClip) -> BvhMotion:
+def bvh_from_canonical(loaded: LoadedBvh, clip: Motion) -> BvhMotion:
     """Write a canonical motion back with the input's skeleton, units, axes and frame rate."""
     clip = clip.on_skeleton(loaded.clip.skeleton).resampled(loaded.clip.fps)
     keep = loaded.motion.local_rotations_quat_wxyz()[:1]

@@ -18,14 +18,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .assist import feasibility
-from .clip import CanonicalClip
 from .controllers import Controller, KeyTracker
 from .defaults import CONTROL_HZ
 from .errors import UserError
 from .features import features_from_datas, reference_qpos_qvel
 from .humanoid import HumanoidModel, build_humanoid
-from .keyframes import Keyframes
 from .kinematics import forward_kinematics, qpos_to_pose
+from .motion import Motion
 from .observation import build_observation
 from .reference import slerp_reference
 from .rotations import heading_angle, wrap_angle
@@ -76,9 +75,9 @@ class InbetweenReport:
 
 @dataclass
 class InbetweenResult:
-    clip: CanonicalClip  # dense, on the keys' skeleton, at the requested frame rate
+    clip: Motion  # dense, on the keys' skeleton, at the requested frame rate
     report: InbetweenReport
-    sim_clip: CanonicalClip  # at the control rate, on the humanoid's skeleton
+    sim_clip: Motion  # at the control rate, on the humanoid's skeleton
     sim_qpos: np.ndarray | None = None  # [steps + 1, nq] the simulated states, control rate
     sim_qvel: np.ndarray | None = None  # [steps + 1, nv]
 
@@ -88,9 +87,9 @@ class _Run:
     """What both ways of driving the body share."""
 
     sim: BatchSim
-    sim_keys: Keyframes  # the keys on the humanoid, times from 0
-    motion: Keyframes  # what the PD base (and the assist) follow
-    obs_keys: Keyframes  # what a policy observes
+    sim_keys: Motion  # the keys on the humanoid, times from 0
+    motion: Motion  # what the PD base (and the assist) follow
+    obs_keys: Motion  # what a policy observes
     pushes: list[Push]
     steps: int
     base_ctrl: np.ndarray  # [steps, nu] PD targets at every step's end, with the lead
@@ -99,7 +98,7 @@ class _Run:
 
 
 @dataclass
-class _Motion:
+class _Simulated:
     """The simulated states and what was seen while making them."""
 
     qpos: np.ndarray  # [steps + 1, nq]
@@ -110,12 +109,12 @@ class _Motion:
     extra: dict = field(default_factory=dict)
 
 
-def _on_humanoid(keys: Keyframes, humanoid: HumanoidModel, t0: float) -> Keyframes:
+def _on_humanoid(keys: Motion, humanoid: HumanoidModel, t0: float) -> Motion:
     """Keys on the humanoid's skeleton (root scaled by leg length), times from ``t0``."""
     return replace(keys.on_skeleton(humanoid.skeleton), times_s=keys.times_s - t0)
 
 
-def _start_state(sim: BatchSim, keys: Keyframes) -> tuple[np.ndarray, np.ndarray]:
+def _start_state(sim: BatchSim, keys: Motion) -> tuple[np.ndarray, np.ndarray]:
     """qpos at the first key and qvel from the first key interval's interpolation."""
     dt = 1.0 / CONTROL_HZ
     root, rot = keys.sample(np.array([keys.times_s[0], keys.times_s[0] + dt]))
@@ -123,7 +122,7 @@ def _start_state(sim: BatchSim, keys: Keyframes) -> tuple[np.ndarray, np.ndarray
     return qpos[0], qvel[0]
 
 
-def _set_up(keys: Keyframes, controller, humanoid: HumanoidModel, reference: Keyframes | None,
+def _set_up(keys: Motion, controller, humanoid: HumanoidModel, reference: Motion | None,
             schedule: list[Push], min_hips_fraction: float) -> _Run:
     sim_keys = _on_humanoid(keys, humanoid, keys.times_s[0])
     observed = getattr(controller, "observation", None)
@@ -148,11 +147,11 @@ def _set_up(keys: Keyframes, controller, humanoid: HumanoidModel, reference: Key
                 min_hips_fraction * rest_hips, 0.5 * rest_hips)
 
 
-def run_inbetween(keys: Keyframes, controller: Controller | None = None,
+def run_inbetween(keys: Motion, controller: Controller | None = None,
                   humanoid: HumanoidModel | None = None, pushes: list[Push] | None = None,
                   random_push_seed: int | None = None, seed: int = 0, out_fps: float = 30.0,
                   min_hips_fraction: float = 0.45, assist: float = 0.0,
-                  key_frames: np.ndarray | None = None, reference: Keyframes | None = None
+                  key_frames: np.ndarray | None = None, reference: Motion | None = None
                   ) -> Iterator[float | InbetweenResult]:
     """Yield progress in [0, 1] after each control step (planner: each segment), then the
     result.
@@ -188,7 +187,7 @@ def run_inbetween(keys: Keyframes, controller: Controller | None = None,
 
 
 def _stepped(run: _Run, controller, assist: float) -> Iterator[float]:
-    """Step a controller that acts at every control step; returns a ``_Motion``."""
+    """Step a controller that acts at every control step; returns a ``_Simulated``."""
     sim, steps = run.sim, run.steps
     qpos0, qvel0 = _start_state(sim, run.motion)
     sim.reset(0, qpos0, qvel0)
@@ -225,7 +224,7 @@ def _stepped(run: _Run, controller, assist: float) -> Iterator[float]:
             falls.append(round((s + 1) / CONTROL_HZ, 4))
         qpos_log[s + 1], qvel_log[s + 1] = sim.datas[0].qpos, sim.datas[0].qvel
         yield (s + 1) / steps
-    return _Motion(qpos_log, qvel_log, falls, max_pen, assist_bw)
+    return _Simulated(qpos_log, qvel_log, falls, max_pen, assist_bw)
 
 
 def _penetration(d) -> float:
@@ -249,7 +248,7 @@ def _push_forces(run: _Run) -> np.ndarray | None:
 
 def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
     """Plan the clip with the sampling planner, then replay its states through the same fall
-    and contact checks as a stepped run; returns a ``_Motion``."""
+    and contact checks as a stepped run; returns a ``_Simulated``."""
     sim, steps = run.sim, run.steps
     qpos0, qvel0 = _start_state(sim, run.motion)
     times = np.arange(steps + 1) / CONTROL_HZ
@@ -290,7 +289,7 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
                          "key_retries": st.key_retries,
                          "cost_per_key": _cost_per_key(plan, key_steps, planner),
                          "physics_steps": st.physics_steps, "dead_ends_s": st.dead_ends_s}}
-    return _Motion(plan.qpos, plan.qvel, falls, max_pen, np.zeros(steps), extra)
+    return _Simulated(plan.qpos, plan.qvel, falls, max_pen, np.zeros(steps), extra)
 
 
 def _cost_per_key(plan, key_steps: np.ndarray, planner) -> list[float]:
@@ -300,11 +299,11 @@ def _cost_per_key(plan, key_steps: np.ndarray, planner) -> list[float]:
             for s in key_steps if 0 <= s]
 
 
-def _result(keys: Keyframes, run: _Run, motion: _Motion, name: str, seed: int, assist: float,
+def _result(keys: Motion, run: _Run, motion: _Simulated, name: str, seed: int, assist: float,
             key_frames: np.ndarray | None, out_fps: float, wall_s: float) -> InbetweenResult:
     humanoid = run.sim.humanoid
     root, rot = qpos_to_pose(run.sim.layout, motion.qpos)
-    sim_clip = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "simulated")
+    sim_clip = Motion.at_rate(root, rot, float(CONTROL_HZ), humanoid.skeleton, "simulated")
     report = _report(run.sim_keys, sim_clip, name, seed, motion.fall_times_s, run.pushes,
                      wall_s, run.steps, motion.max_penetration_m)
     frames = key_frames if key_frames is not None else np.round(keys.times_s * out_fps)
@@ -322,12 +321,12 @@ def _result(keys: Keyframes, run: _Run, motion: _Motion, name: str, seed: int, a
         **unsupported(bw, chest_tilt_deg(humanoid.skeleton, root[1:], rot[1:]), CONTROL_HZ),
         **motion.extra,
     })
-    out = CanonicalClip(root, rot, float(CONTROL_HZ), humanoid.skeleton, "inbetween")
+    out = replace(sim_clip, name="inbetween")
     return InbetweenResult(out.on_skeleton(keys.skeleton).resampled(out_fps), report, sim_clip,
                            motion.qpos, motion.qvel)
 
 
-def _report(keys: Keyframes, sim_clip: CanonicalClip, name: str, seed: int, falls: list[float],
+def _report(keys: Motion, sim_clip: Motion, name: str, seed: int, falls: list[float],
             pushes: list[Push], wall_s: float, steps: int, max_pen: float) -> InbetweenReport:
     frames = np.clip(np.round(keys.times_s * sim_clip.fps).astype(int), 0, sim_clip.num_frames - 1)
     sim_rot, sim_pos = forward_kinematics(sim_clip.skeleton, sim_clip.root_pos_m[frames],
@@ -362,7 +361,7 @@ def inbetween_result(steps: Iterator[float | InbetweenResult],
     raise RuntimeError("engine ended without a result")  # unreachable: the generator yields one
 
 
-def inbetween(keys: Keyframes, progress: Callable[[float], None] | None = None,
+def inbetween(keys: Motion, progress: Callable[[float], None] | None = None,
               cancel: Callable[[], bool] | None = None, **kwargs) -> InbetweenResult:
     """Run the engine to the end; ``cancel()`` returning True stops it with :class:`Cancelled`."""
     return inbetween_result(run_inbetween(keys, **kwargs), progress, cancel)

@@ -106,7 +106,7 @@ def _reach(skeleton, rot_g: np.ndarray, pos: np.ndarray, local: np.ndarray, side
 
 def lock_feet(clip, contact: np.ndarray, contact_joints: tuple[str, ...], fixed: np.ndarray,
               threshold: float = 0.5):
-    """``clip`` (a ``CanonicalClip``) with each foot held still while ``contact`` [T, C] (the
+    """``clip`` (a ``Motion``) with each foot held still while ``contact`` [T, C] (the
     probability of each of ``contact_joints``, e.g. Foot_L, Toes_L, Foot_R, Toes_R) exceeds
     ``threshold``; ``fixed`` [T] bool: frames left exactly as they are."""
     local = np.array(clip.local_quat_wxyz, dtype=np.float64, copy=True)

@@ -19,9 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .clip import CanonicalClip
 from .contract import CONVENTIONS, METADATA_KEY, PolicyError, open_onnx_session
-from .keyframes import Keyframes
+from .motion import Motion
 from .rotations import (
     heading_angle,
     matrix_from_quat,
@@ -164,12 +163,12 @@ def window_features(root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray, times_s
             yaw, origin)
 
 
-def key_windows(keys: Keyframes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def key_windows(keys: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``window_features`` of every gap between consecutive keys (G = K - 1), each with the
     key before and after it where there is one."""
-    idx = np.arange(keys.count - 1)[:, None] + np.arange(-1, 3)[None]  # [G, 4]
-    valid = (idx >= 0) & (idx < keys.count)
-    idx = np.clip(idx, 0, keys.count - 1)
+    idx = np.arange(keys.num_frames - 1)[:, None] + np.arange(-1, 3)[None]  # [G, 4]
+    valid = (idx >= 0) & (idx < keys.num_frames)
+    idx = np.clip(idx, 0, keys.num_frames - 1)
     return window_features(keys.root_pos_m[idx], keys.local_quat_wxyz[idx], keys.times_s[idx],
                            valid)
 
@@ -186,7 +185,7 @@ def compose(base_root_m: np.ndarray, base_local_quat_wxyz: np.ndarray, yaw_rad: 
 
 @dataclass
 class KinematicResult:
-    clip: CanonicalClip  # dense, on the keys' skeleton, from the first key to the last
+    clip: Motion  # dense, on the keys' skeleton, from the first key to the last
     contact: np.ndarray  # [T, len(contact_joints)] contact probability of each foot joint
     contact_joints: tuple[str, ...]
     model_time_s: float  # features + ONNX Runtime + composition
@@ -201,7 +200,7 @@ MAX_ROOT_HEIGHT_EXCESS_HIPS = 0.3
 MAX_ROOT_SPEED_HIPS_PER_S = 8.6  # twice the fastest 1 s of the training set
 
 
-def implausible_motion(clip: CanonicalClip, keys: Keyframes) -> str:
+def implausible_motion(clip: Motion, keys: Motion) -> str:
     """Why ``clip`` (the model's motion through ``keys``, same skeleton) is no body's motion:
     its root far above or below the keys' heights, or faster than any run; '' if plausible."""
     hips = float(keys.skeleton.offsets_m[0, 2])
@@ -252,7 +251,7 @@ class KinematicModel:
                                                     TAU_INPUT: tau.astype(np.float32)})
         return tuple(np.asarray(o, dtype=np.float64) for o in out)
 
-    def inbetween(self, keys: Keyframes, out_fps: float = 30.0, lock_feet: bool = False
+    def inbetween(self, keys: Motion, out_fps: float = 30.0, lock_feet: bool = False
                   ) -> KinematicResult:
         """Dense motion at ``out_fps`` from the first key to the last, on the keys' skeleton;
         ``lock_feet``: its stance feet held still over the predicted contacts (``foot_lock``),
@@ -271,18 +270,19 @@ class KinematicModel:
         n = int(np.floor(mkeys.duration_s * out_fps + 1e-6)) + 1
         t = np.arange(n) / out_fps
         # gap of each frame: [t_i, t_i+1), the last frame in the last gap
-        gap = np.clip(np.searchsorted(mkeys.times_s, t, side="right") - 1, 0, keys.count - 2)
+        gap = np.clip(np.searchsorted(mkeys.times_s, t, side="right") - 1, 0, keys.num_frames - 2)
         feats, yaw, _ = key_windows(mkeys)
         tau = np.clip((t - mkeys.times_s[gap]) / gaps[gap], 0.0, 1.0)
-        counts = np.bincount(gap, minlength=keys.count - 1)
+        counts = np.bincount(gap, minlength=keys.num_frames - 1)
         slot = np.arange(n) - np.concatenate([[0], np.cumsum(counts)[:-1]])[gap]
-        tau_g = np.zeros((keys.count - 1, max(int(counts.max()), 1)))
+        tau_g = np.zeros((keys.num_frames - 1, max(int(counts.max()), 1)))
         tau_g[gap, slot] = tau
         rot_res, root_res, contact = self.run(feats, tau_g)
         base_root, base_rot = mkeys.sample(t)
         root, rot = compose(base_root, base_rot, yaw[gap], root_res[gap, slot],
                             rot_res[gap, slot])
-        out = CanonicalClip(root, rot, float(out_fps), model_sk, "kinematic-inbetween")
+        out = Motion.at_rate(root, rot, float(out_fps), model_sk, "kinematic-inbetween",
+                             float(keys.times_s[0]))
         out = out.on_skeleton(keys.skeleton)
         at_key = np.abs(t[:, None] - mkeys.times_s[None]) < 1e-6
         frame, key = np.nonzero(at_key)

@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .clip import CanonicalClip
 from .humanoid import FOOT_GEOMS, HumanoidModel
-from .keyframes import Keyframes
 from .kinematics import QposLayout, forward_kinematics, pose_to_qpos
+from .motion import Motion
 from .rotations import heading_angle, wrap_angle
 from .skeleton import JOINT_INDEX
 
@@ -22,7 +21,7 @@ SKATE_RATIO_SLIDE_M = 0.025  # ... sliding this far in one 30 fps frame
 FLOAT_TOLERANCE_M = 0.005
 
 
-def joint_positions(clip: CanonicalClip) -> np.ndarray:
+def joint_positions(clip: Motion) -> np.ndarray:
     return forward_kinematics(clip.skeleton, clip.root_pos_m, clip.local_quat_wxyz)[1]
 
 
@@ -31,7 +30,7 @@ def mpjpe_m(pos_a: np.ndarray, pos_b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(pos_a - pos_b, axis=-1).mean(axis=-1)
 
 
-def key_errors(clip: CanonicalClip, keys: Keyframes) -> dict:
+def key_errors(clip: Motion, keys: Motion) -> dict:
     """Global-position MPJPE, root position and heading error at the key times."""
     frames = np.clip(np.round((keys.times_s - keys.times_s[0]) * clip.fps).astype(int), 0,
                      clip.num_frames - 1)
@@ -67,7 +66,7 @@ def jerk(pos: np.ndarray, fps: float) -> float:
     return float(np.linalg.norm(d3, axis=-1).mean())
 
 
-def sole_heights_m(humanoid: HumanoidModel, clip: CanonicalClip) -> np.ndarray:
+def sole_heights_m(humanoid: HumanoidModel, clip: Motion) -> np.ndarray:
     """Shape [T]: height of the lowest corner of the foot and toe boxes (MuJoCo kinematics)."""
     import mujoco
 
@@ -110,8 +109,8 @@ def standing_foot_heights(humanoid: HumanoidModel) -> np.ndarray:
     return pos[[JOINT_INDEX[n] for n in ("Foot_L", "Toes_L", "Foot_R", "Toes_R")], 2]
 
 
-def motion_metrics(clip: CanonicalClip, humanoid: HumanoidModel, keys: Keyframes | None = None,
-                   truth: CanonicalClip | None = None) -> dict:
+def motion_metrics(clip: Motion, humanoid: HumanoidModel, keys: Motion | None = None,
+                   truth: Motion | None = None) -> dict:
     """Every per-clip figure: key errors (with keys), in-between MPJPE (with ground truth),
     penetration, float, foot skate, jerk."""
     on_body = clip.on_skeleton(humanoid.skeleton)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import UserError
-from .keyframes import Keyframes
+from .motion import Motion
 
 REFERENCES = ("slerp", "kinematic")
 
@@ -22,26 +22,21 @@ def preferred_reference(controller) -> str:
     return getattr(controller, "reference", "slerp")
 
 
-def slerp_reference(keys: Keyframes, fps: float = 30.0) -> Keyframes:
-    """The keys' interpolation at every frame from the first key to the last, as keys."""
+def slerp_reference(keys: Motion, fps: float = 30.0) -> Motion:
+    """The keys' interpolation at every frame from the first key to the last."""
     frames = int(round(keys.duration_s * fps))
     t = keys.times_s[0] + np.arange(frames + 1) / fps
     root, rot = keys.sample(t)
-    return Keyframes(t, root, rot, keys.skeleton)
+    return Motion(t, root, rot, keys.skeleton)
 
 
-def kinematic_reference(keys: Keyframes, model, fps: float = 30.0) -> Keyframes:
-    """The kinematic in-betweener's motion through ``keys`` (a ``KinematicModel``), as keys."""
-    return _as_keys(model.inbetween(keys, out_fps=fps).clip, keys, fps)
+def kinematic_reference(keys: Motion, model, fps: float = 30.0) -> Motion:
+    """The kinematic in-betweener's motion through ``keys`` (a ``KinematicModel``)."""
+    return model.inbetween(keys, out_fps=fps).clip
 
 
-def _as_keys(clip, keys: Keyframes, fps: float) -> Keyframes:
-    t = keys.times_s[0] + np.arange(clip.num_frames) / fps
-    return Keyframes(t, clip.root_pos_m, clip.local_quat_wxyz, keys.skeleton)
-
-
-def engine_reference(keys: Keyframes, kind: str, model=None, fps: float = 30.0,
-                     lock_feet: bool = False) -> tuple[Keyframes | None, str, list[str]]:
+def engine_reference(keys: Motion, kind: str, model=None, fps: float = 30.0,
+                     lock_feet: bool = False) -> tuple[Motion | None, str, list[str]]:
     """(the engine's ``reference``, the kind followed, warnings) for reference ``kind``.
     "slerp": None (the engine's own). "kinematic": the model's motion through the keys, unless
     no body could make it (the model extrapolating on a rig or keys unlike its training data,
@@ -56,11 +51,11 @@ def engine_reference(keys: Keyframes, kind: str, model=None, fps: float = 30.0,
     if result.implausible:
         return None, "slerp", [f"learned reference not used: {result.implausible}; followed "
                                "the keys' slerp instead"]
-    return _as_keys(result.clip, keys, fps), kind, []
+    return result.clip, kind, []
 
 
-def dense_reference(keys: Keyframes, kind: str = "slerp", kinematic_model=None,
-                    fps: float = 30.0) -> Keyframes:
+def dense_reference(keys: Motion, kind: str = "slerp", kinematic_model=None,
+                    fps: float = 30.0) -> Motion:
     if kind == "slerp":
         return slerp_reference(keys, fps)
     if kind == "kinematic":

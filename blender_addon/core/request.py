@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import UserError
 from .key_spacing import key_spacing
-from .keyframes import Keyframes
+from .motion import Motion
 from .sim import Push, push_seed, random_pushes
 
 CONTROLLERS = ("planner", "policy", "tracker")
@@ -48,7 +48,7 @@ class RandomPushes:
 
 @dataclass(frozen=True)
 class InbetweenRequest:
-    keys: Keyframes
+    keys: Motion
     """The keys on the canonical skeleton (times in seconds)."""
     controller: str = "planner"
     """One of ``CONTROLLERS``."""
@@ -108,7 +108,7 @@ class Plan:
 
     controller: object
     humanoid: object
-    reference: Keyframes | None
+    reference: Motion | None
     reference_kind: str
     pushes: list[Push]
     warnings: list[str] = field(default_factory=list)

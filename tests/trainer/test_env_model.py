@@ -11,7 +11,7 @@ import torch
 from trainer_helpers import tiny_config
 
 from blender_addon.core.engine import run_inbetween
-from blender_addon.core.keyframes import Keyframes
+from blender_addon.core.motion import Motion
 from blender_addon.core.observation import OBS_DIM, build_observation
 from blender_addon.core.reward import additive_reward, imitation_reward
 from blender_addon.core.rotations import quat_normalize
@@ -27,12 +27,12 @@ def cfg(tmp_path_factory):
     return load_config(path)
 
 
-def _engine_keys(env, i: int) -> Keyframes:
+def _engine_keys(env, i: int) -> Motion:
     """The keys the engine would get for env i's episode: every K frames from its start."""
     b, f0, K = env.bank, int(env.f0[i]), int(env.K[i])
     last = int(b.start[env.clip[i]] + b.length[env.clip[i]] - 1)
     frames = np.arange(f0, last + 1, K)
-    return Keyframes((frames - f0) / 30.0, b.root_pos_m[frames],
+    return Motion((frames - f0) / 30.0, b.root_pos_m[frames],
                      quat_normalize(b.local_quat_wxyz[frames]), _skeleton())
 
 

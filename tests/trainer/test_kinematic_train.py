@@ -84,11 +84,11 @@ def test_training_windows_have_the_runners_features_for_keys_every_second(walk):
     clip = load_bvh_clip(BANDAI_WALK).clip.on_skeleton(SKELETON)
     keys = keys_every(clip, 1.0)
     want, _, _ = key_windows(keys)
-    k0 = np.arange(keys.count - 1) * 30
+    k0 = np.arange(keys.num_frames - 1) * 30
     space = np.stack([np.where(k0 > 0, 30, 0), np.where(k0 + 60 <= clip.num_frames - 1, 30, 0)],
                      axis=1)
     got = WindowSampler(walk, SKELETON).batch(np.zeros_like(k0), k0, 30, space).features
-    assert got.shape == want.shape == (keys.count - 1, FEATURE_DIM)
+    assert got.shape == want.shape == (keys.num_frames - 1, FEATURE_DIM)
     assert np.abs(got - want).max() < 1e-5
 
 

@@ -1,7 +1,7 @@
 """Evaluation of an exported kinematic model beside slerp on the validation split.
 
 Keys every ``interval`` s on each validation clip; the model runs through the core's runner
-(ONNX Runtime: exactly what ships), slerp is ``Keyframes.sample`` of the same keys.
+(ONNX Runtime: exactly what ships), slerp is ``Motion.sample`` of the same keys.
 Benchmark metrics on the transition frames of every gap; foot skate and penetration over each
 clip from its first key to its last (for the truth too, as a reference). No torch here.
 """
@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from blender_addon.core.clip import CanonicalClip
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematic_model import KinematicModel
 from blender_addon.core.kinematics import forward_kinematics
+from blender_addon.core.motion import Motion
 from blender_addon.core.rotations import heading_angle, quat_from_yaw, quat_rotate
 
 from . import metrics
@@ -49,7 +49,7 @@ def position_stats(clips, skeleton, gap: int = 30) -> tuple[np.ndarray, np.ndarr
     return x.mean(axis=0), x.std(axis=0)
 
 
-def _dense(model: KinematicModel, clip: CanonicalClip, interval_s: float):
+def _dense(model: KinematicModel, clip: Motion, interval_s: float):
     keys = keys_every(clip, interval_s)
     n = int(round(keys.times_s[-1] * clip.fps)) + 1
     t = np.arange(n) / clip.fps
@@ -70,7 +70,7 @@ def evaluate(model_path, val_clips, skeleton, pos_mean: np.ndarray, pos_std: np.
     skipped = []
     err_by_tau = {m: [] for m in METHODS}
     for name, root, rot in zip(val_clips.names, val_clips.root_pos_m, val_clips.local_quat_wxyz):
-        clip = CanonicalClip(root, rot, 30.0, skeleton, name)
+        clip = Motion.at_rate(root, rot, 30.0, skeleton, name)
         if clip.duration_s < 2 * interval_s:
             skipped.append(name)
             continue
@@ -138,14 +138,13 @@ def gates(ev: dict) -> dict:
     return r
 
 
-def runner_speed(model_path, clip: CanonicalClip, seconds: float = 10.0, repeats: int = 20
+def runner_speed(model_path, clip: Motion, seconds: float = 10.0, repeats: int = 20
                  ) -> dict:
     """Model time to in-between the first ``seconds`` of ``clip`` with keys every 1 s."""
     n = int(round(seconds * clip.fps)) + 1
     if clip.num_frames < n:
         raise ValueError(f"clip {clip.name} is {clip.duration_s:.1f} s, need {seconds:g} s")
-    part = CanonicalClip(clip.root_pos_m[:n], clip.local_quat_wxyz[:n], clip.fps, clip.skeleton,
-                         clip.name)
+    part = clip.cut(0, n)
     model = KinematicModel(model_path)
     keys = keys_every(part, 1.0)
     model.inbetween(keys)  # warm-up
@@ -155,7 +154,7 @@ def runner_speed(model_path, clip: CanonicalClip, seconds: float = 10.0, repeats
         res = model.inbetween(keys, out_fps=clip.fps)
         wall_s.append(time.perf_counter() - t0)
         model_s.append(res.model_time_s)
-    return {"clip": clip.name, "seconds": seconds, "keys": keys.count, "frames": n,
+    return {"clip": clip.name, "seconds": seconds, "keys": keys.num_frames, "frames": n,
             "repeats": repeats, "model_time_s_median": float(np.median(model_s)),
             "model_time_s_max": float(np.max(model_s)), "wall_s_median": float(np.median(wall_s))}
 
@@ -177,7 +176,7 @@ def run_evaluate(model_path, train_clips, val_clips, skeleton, interval_s: float
         log(f"-- {name}: {len(clips)} clips")
         sets[name] = evaluate(model_path, clips, skeleton, mean, std, interval_s, log=log)
     longest = max(range(len(val_clips)), key=lambda i: len(val_clips.root_pos_m[i]))
-    clip = CanonicalClip(val_clips.root_pos_m[longest], val_clips.local_quat_wxyz[longest], 30.0,
+    clip = Motion.at_rate(val_clips.root_pos_m[longest], val_clips.local_quat_wxyz[longest], 30.0,
                          skeleton, val_clips.names[longest])
     res = {"model": str(model_path), "evaluation": ev, "set": set_name, "sets": sets,
            "speed": runner_speed(model_path, clip, min(10.0, clip.duration_s)),

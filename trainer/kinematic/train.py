@@ -46,7 +46,7 @@ def speed_copies(clips, speed_range: float, copies: int):
     rotations slerped); copies too short for a gap of 2 frames are left out."""
     if copies <= 0 or speed_range <= 0:
         return clips
-    from blender_addon.core.clip import CanonicalClip
+    from blender_addon.core.motion import Motion
     from trainer.data import ClipSet
 
     speeds = [float(v) for v in np.linspace(1 - speed_range, 1 + speed_range, copies + 1)
@@ -55,7 +55,7 @@ def speed_copies(clips, speed_range: float, copies: int):
     names, roots, rots = list(clips.names), list(clips.root_pos_m), list(clips.local_quat_wxyz)
     for v in speeds:
         for n, r, q in zip(clips.names, clips.root_pos_m, clips.local_quat_wxyz):
-            c = CanonicalClip(r, q, 30.0 * v, skeleton, n).resampled(30.0)
+            c = Motion.at_rate(r, q, 30.0 * v, skeleton, n).resampled(30.0)
             if c.num_frames >= 3:
                 names.append(f"{n}@x{v:.2f}")
                 roots.append(c.root_pos_m)
