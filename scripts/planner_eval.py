@@ -93,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--noise", type=float, default=PlannerConfig().noise_scale)
     p.add_argument("--key-retries", type=int, default=PlannerConfig().key_retries)
     p.add_argument("--offset-memory", type=float, default=PlannerConfig().offset_memory)
+    p.add_argument("--contact-timeconst", type=float, default=PlannerConfig().contact_timeconst_s,
+                   help="contact time constant of the planner's simulation, s")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
     p.add_argument("--random-pushes", type=int, default=None, metavar="SEED")
@@ -101,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     config = PlannerConfig(samples=args.samples, noise_scale=args.noise,
-                           key_retries=args.key_retries, offset_memory=args.offset_memory)
+                           key_retries=args.key_retries, offset_memory=args.offset_memory,
+                           contact_timeconst_s=args.contact_timeconst)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

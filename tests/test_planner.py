@@ -60,6 +60,7 @@ def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threa
     (PlannerConfig(samples=30, key_retries=1, key_tolerance_m=0.0, key_far_m=0.0,
                    key_far_retries=2), 0.0),
     (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0), 900.0),  # and dead ends
+    (PlannerConfig(samples=30, key_retries=0, contact_timeconst_s=0.0085), 0.0),
 ])
 def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s, config,
                                                                                push_n):
@@ -94,6 +95,20 @@ def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls
     assert plan.stats.key_retries == 2 * (config.key_retries + far) * (config.key_retries > 0)
     assert (plan.stats.backtracks > 0) == (push_n > 0)
     np.testing.assert_array_equal(replayed, plan.qpos[1:])
+
+
+def test_stiffer_contacts_let_the_feet_sink_less_into_the_floor(walk_2s):
+    keys, reference = walk_2s
+    depth = []
+    for timeconst_s in (0.015, 0.0085):
+        config = PlannerConfig(samples=30, key_retries=0, contact_timeconst_s=timeconst_s)
+        planner = SamplingPlanner(default_humanoid(), config)
+        assert np.all(planner.model.geom_solref[:, 0] == timeconst_s)
+        res = inbetween(keys, controller=planner, humanoid=default_humanoid(),
+                        reference=reference)
+        assert not res.report.fell
+        depth.append(res.report.max_penetration_m)
+    assert depth[1] < 0.6 * depth[0], depth
 
 
 def test_replanning_missed_keys_brings_the_root_closer_to_them(walk_2s):

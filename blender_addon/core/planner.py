@@ -99,6 +99,10 @@ class PlannerConfig:
     smooth_targets: bool = True
     """Interpolate the reference's targets between control steps at every physics step
     (False: hold each control step's target over its substeps, as a stepped controller)."""
+    contact_timeconst_s: float | None = None
+    """Time constant of every contact in the planner's simulation (MuJoCo's ``solref``; the
+    humanoid's own: 0.015 s), None: the humanoid's. Stiffer contacts let the feet sink less
+    into the floor; MuJoCo takes nothing under two physics steps (0.0083 s at 240 Hz)."""
     threads: int | None = None
     """Rollout threads; None: every core."""
     weights: CostWeights = field(default_factory=CostWeights)
@@ -164,6 +168,8 @@ class SamplingPlanner:
         # warm start off everywhere, the committed chain is exactly one continuous simulation
         # of its controls (``PlanResult.ctrl``) from the start state.
         self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_WARMSTART)
+        if config.contact_timeconst_s is not None:
+            self.model.geom_solref[:, 0] = config.contact_timeconst_s
         self.layout = QposLayout.of(humanoid, self.model)
         self.actuators = ActuatorLayout.of(humanoid)
         self.substeps = humanoid.config.physics_hz // 30
