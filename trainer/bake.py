@@ -95,7 +95,13 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
                  "kinematic_hash": _file_hash(Path(kinematic_file or DEFAULT_KINEMATIC_FILE)),
                  "planner": json.loads(json.dumps(planner))}
     before = json.loads(json.dumps(manifest.get("made_with", made_with)))
-    before["planner"].setdefault("lock_feet", False)  # bakes made before the option had none
+    # a planner option added after a bake was made is off by default, as the bake was made
+    defaults = json.loads(json.dumps(asdict(PlannerConfig())))
+    defaults.pop("threads")
+    for k, v in defaults.items():
+        before["planner"].setdefault(k, v)
+    for k, v in defaults["weights"].items():
+        before["planner"]["weights"].setdefault(k, v)
     if before != made_with:
         raise ValueError(f"{out} holds a bake made with {manifest['made_with']}; this one "
                          f"would be {made_with}: bake into another folder")

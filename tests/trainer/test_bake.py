@@ -49,10 +49,11 @@ def test_a_bake_folder_made_otherwise_is_refused(two_clips, tmp_path):
         run_bake(two_clips, tmp_path, budget=40)
 
 
-def test_a_bake_made_before_the_feet_option_resumes_only_with_free_feet(two_clips, tmp_path):
+def test_a_bake_made_before_an_option_resumes_only_with_the_option_off(two_clips, tmp_path):
     run_bake(two_clips, tmp_path, budget=20, max_clips=1)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
-    del manifest["made_with"]["planner"]["lock_feet"]  # as such bakes were written
+    for option in ("lock_feet", "contact_timeconst_s"):  # as bakes before them were written
+        del manifest["made_with"]["planner"][option]
     (tmp_path / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ValueError, match="bake into another folder"):
         run_bake(two_clips, tmp_path, budget=20, lock_feet=True)
