@@ -105,12 +105,18 @@ class Motion:
         return float(self.times_s[-1] - self.times_s[0])
 
     @cached_property
+    def even_fps(self) -> float | None:
+        """The frame rate if the poses are evenly spaced, else None."""
+        gaps = np.diff(self.times_s)
+        even = np.allclose(gaps, gaps.mean(), rtol=1e-6, atol=1e-9)
+        return float(1.0 / gaps.mean()) if even else None
+
+    @property
     def fps(self) -> float:
         """The frame rate of an evenly spaced motion (raises ValueError otherwise)."""
-        gaps = np.diff(self.times_s)
-        if not np.allclose(gaps, gaps.mean(), rtol=1e-6, atol=1e-9):
+        if self.even_fps is None:
             raise ValueError(f"{self.name or 'this motion'} is not evenly spaced: no frame rate")
-        return float(1.0 / gaps.mean())
+        return self.even_fps
 
     @property
     def partial(self) -> bool:
@@ -132,11 +138,8 @@ class Motion:
 
     def resampled(self, fps: float) -> Motion:
         """Evenly spaced at ``fps`` from the first pose to the last (itself if it already is)."""
-        try:
-            if abs(self.fps - fps) < 1e-9:
-                return self
-        except ValueError:
-            pass
+        if self.even_fps is not None and abs(self.even_fps - fps) < 1e-9:
+            return self
         n = int(np.floor(self.duration_s * fps + 1e-6)) + 1
         root, rot = self.sample(self.times_s[0] + np.arange(n) / fps)
         return Motion.at_rate(root, rot, fps, self.skeleton, self.name, float(self.times_s[0]))
