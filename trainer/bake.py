@@ -76,6 +76,14 @@ def _write_manifest(out_dir: Path, manifest: dict) -> None:
     tmp.replace(out_dir / MANIFEST)
 
 
+def _planner_record(config) -> dict:
+    """A ``PlannerConfig`` as the manifest records it (JSON values, no thread count: the
+    result is the same on any number)."""
+    record = asdict(config)
+    record.pop("threads")
+    return json.loads(json.dumps(record))
+
+
 def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0, 1.0),
              budget: int = 400, seed: int = 0, kinematic_file: str | None = None,
              max_clips: int = 0, progress=None, lock_feet: bool = False) -> dict:
@@ -88,16 +96,13 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     manifest = read_manifest(out)
-    planner = asdict(PlannerConfig(samples=budget, lock_feet=lock_feet))
-    planner.pop("threads")  # the result is the same on any number
     made_with = {"humanoid_hash": default_humanoid().model_hash, "budget": budget,
                  "seed": seed, "interval_s": list(interval_s),
                  "kinematic_hash": _file_hash(Path(kinematic_file or DEFAULT_KINEMATIC_FILE)),
-                 "planner": json.loads(json.dumps(planner))}
+                 "planner": _planner_record(PlannerConfig(samples=budget, lock_feet=lock_feet))}
     before = json.loads(json.dumps(manifest.get("made_with", made_with)))
     # a planner option added after a bake was made is off by default, as the bake was made
-    defaults = json.loads(json.dumps(asdict(PlannerConfig())))
-    defaults.pop("threads")
+    defaults = _planner_record(PlannerConfig())
     for k, v in defaults.items():
         before["planner"].setdefault(k, v)
     for k, v in defaults["weights"].items():

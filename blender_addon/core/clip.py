@@ -15,13 +15,7 @@ import numpy as np
 
 from .bvh import BvhMotion, detect_unit_scale_m, detect_up_axis, read_bvh
 from .motion import Motion
-from .retarget import (
-    RigMap,
-    SourceSkeleton,
-    build_rig_map,
-    from_canonical,
-    to_canonical,
-)
+from .retarget import RigMap, SourceSkeleton, build_rig_map, from_canonical, to_canonical
 from .rig_names import CALIBRATION_POSES, resolve_mapping
 from .rig_shape import rest_shape_z_up
 from .rotations import quat_conj, quat_identity, quat_rotate

@@ -60,8 +60,8 @@ class Motion:
     """``times_s`` Shape [N], increasing; ``root_pos_m`` [N, 3]; ``local_quat_wxyz`` [N, J, 4];
     ``joint_set`` [N, J] bool or None: which joints each key sets (joint 0, the hips, with the
     root position), the rest filled in (``keyframes.partial_keys``); None: every pose sets
-    every joint. Raises ``KeyframeError`` on fewer than 2 poses, NaN, or times that do not
-    increase."""
+    every joint. Raises ``KeyframeError`` on fewer than 2 poses, arrays of other lengths than
+    the times, NaN, times that do not increase, or zero-length rotations."""
 
     times_s: np.ndarray
     root_pos_m: np.ndarray

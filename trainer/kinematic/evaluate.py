@@ -177,7 +177,7 @@ def run_evaluate(model_path, train_clips, val_clips, skeleton, interval_s: float
         sets[name] = evaluate(model_path, clips, skeleton, mean, std, interval_s, log=log)
     longest = max(range(len(val_clips)), key=lambda i: len(val_clips.root_pos_m[i]))
     clip = Motion.at_rate(val_clips.root_pos_m[longest], val_clips.local_quat_wxyz[longest], 30.0,
-                         skeleton, val_clips.names[longest])
+                          skeleton, val_clips.names[longest])
     res = {"model": str(model_path), "evaluation": ev, "set": set_name, "sets": sets,
            "speed": runner_speed(model_path, clip, min(10.0, clip.duration_s)),
            "l2p_normalisation": {"mean": mean.round(5).tolist(), "std": std.round(5).tolist()}}
