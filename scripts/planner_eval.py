@@ -1,7 +1,7 @@
 """Measure the sampling planner on whole BVH clips, keys every 1 s, fully physical.
 
     python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
-        [--key-retries N] [--offset-memory RHO] [--seed N] [--random-pushes SEED]
+        [--key-retries N] [--offset-memory RHO] [--seed N] [--random-pushes SEED] [--guide]
         [--out results.json]
 
 Per clip: falls, key MPJPE and key root error, in-between MPJPE against the mocap and the keys'
@@ -36,7 +36,8 @@ from blender_addon.core.request import InbetweenRequest, RandomPushes, run  # no
 
 
 def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
-                  push_seed: int | None, model_file: Path, seed: int = 0) -> dict:
+                  push_seed: int | None, model_file: Path, seed: int = 0,
+                  guide: bool = False) -> dict:
     clip = without_bind_pose(load_bvh_clip(path).clip)
     if seconds is not None:
         n = min(clip.num_frames, int(round(seconds * clip.fps)) + 1)
@@ -44,7 +45,7 @@ def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
     keys = keys_every(clip, 1.0)
     humanoid = default_humanoid()
     request = InbetweenRequest(
-        keys, planner_config=config, kinematic_model_file=str(model_file), seed=seed,
+        keys, planner_config=config, kinematic_model_file=str(model_file), seed=seed, guide=guide,
         random_pushes=RandomPushes(push_seed) if push_seed is not None else None)
     t0 = time.perf_counter()
     res = inbetween_result(run(request))
@@ -100,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--random-pushes", type=int, default=None, metavar="SEED")
     p.add_argument("--kinematic-model", type=Path, default=DEFAULT_KINEMATIC_FILE,
                    help="the learned reference's model (default: the bundled one)")
+    p.add_argument("--guide", action="store_true",
+                   help="the bundled policy corrects the planner's base from each candidate")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     config = PlannerConfig(samples=args.samples, noise_scale=args.noise,
@@ -108,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,
-                            args.seed)
+                            args.seed, args.guide)
         rows.append(row)
         print(f"{row['clip']}: {row['duration_s']:.1f} s, falls {row['fall_times_s'] or 'none'}, "
               f"key {100 * row['key_mpjpe_m']:.1f} cm (root {100 * row['key_root_error_m']:.1f}), "

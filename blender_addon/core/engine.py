@@ -258,9 +258,10 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
     planned = (key_steps >= 0) & (key_steps < steps)
     joint_set = run.sim_keys.joint_set
     plan = None
+    guide = _guide(run, planner)
     for item in planner.plan(qpos0, qvel0, run.base_ctrl, ref_qpos[1:], ref_qvel[1:],
                              key_steps[planned], _push_forces(run), seed,
-                             None if joint_set is None else joint_set[1:][planned]):
+                             None if joint_set is None else joint_set[1:][planned], guide):
         if isinstance(item, float):
             yield item
         else:
@@ -284,12 +285,24 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
     st = plan.stats
     extra = {"planner": {"samples_per_segment": planner.config.samples,
                          "kept_states": planner.config.kept_states(),
+                         "guide": guide.policy.name if guide is not None else None,
                          "samples": st.samples, "segments": st.segments,
                          "backtracks": st.backtracks, "redone_segments": st.redone_segments,
                          "key_retries": st.key_retries,
                          "cost_per_key": _cost_per_key(plan, key_steps, planner),
                          "physics_steps": st.physics_steps, "dead_ends_s": st.dead_ends_s}}
     return _Simulated(plan.qpos, plan.qvel, falls, max_pen, np.zeros(steps), extra)
+
+
+def _guide(run: _Run, planner):
+    """The planner's policy guide, observing what the policy observes when it drives alone."""
+    policy = getattr(planner, "guide_policy", None)
+    if policy is None:
+        return None
+    from .planner_guide import PolicyGuide
+
+    obs_keys = run.motion if policy.observation == "tracking" else run.sim_keys
+    return PolicyGuide(policy, planner.model, planner.layout, obs_keys, run.base_ctrl)
 
 
 def _cost_per_key(plan, key_steps: np.ndarray, planner) -> list[float]:

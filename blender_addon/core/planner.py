@@ -10,9 +10,11 @@ candidate per state runs with no offset. All candidates of a segment are one
 fell (a dead end) the search goes back ``backtrack_s`` and retries with more samples; a
 segment whose cost spikes above its recent history is redone with twice the samples; a key
 whose root the plan misses by more than ``key_tolerance_m`` is planned again from the previous
-key, the closest attempt kept. At the end the parent links are followed back from the cheapest
-state: the committed motion is the simulated states of one candidate chain, exactly what MuJoCo
-computed from the chosen controls (``PlanResult.ctrl`` replays it). Deterministic for a seed,
+key, the closest attempt kept. With a guide (``planner_guide.PolicyGuide``) the base is a
+policy's PD targets, computed at every control step from each candidate's own state. At the
+end the parent links are followed back from the cheapest state: the committed motion is the
+simulated states of one candidate chain, exactly what MuJoCo computed from the chosen controls
+(``PlanResult.ctrl`` replays it). Deterministic for a seed,
 and independent of the thread count (each rollout is its own simulation; only the noise is
 random, drawn here).
 No bpy or torch here.
@@ -153,7 +155,7 @@ class SamplingPlanner:
     velocity_lead_s = 0.1  # PD targets led like the policies' (kd / kp)
     reference = "kinematic"  # the keys' slerp is no gait: sampling around it falls
 
-    def __init__(self, humanoid, config: PlannerConfig = PlannerConfig()):
+    def __init__(self, humanoid, config: PlannerConfig = PlannerConfig(), guide_policy=None):
         import mujoco
 
         from .kinematics import QposLayout
@@ -162,6 +164,7 @@ class SamplingPlanner:
         quiet_mujoco_log()
         self._mj = mujoco
         self.config = config
+        self.guide_policy = guide_policy  # a policy whose PD targets are the base, or None
         xml, self.sensors = planner_xml(humanoid)
         self.model = mujoco.MjModel.from_xml_string(xml)
         # Each segment starts from a saved state, which carries no solver warm start; with the
@@ -203,12 +206,14 @@ class SamplingPlanner:
     def plan(self, qpos0: np.ndarray, qvel0: np.ndarray, base_ctrl: np.ndarray,
              ref_qpos: np.ndarray, ref_qvel: np.ndarray, key_steps: np.ndarray,
              xfrc: np.ndarray | None = None, seed: int = 0,
-             key_joints: np.ndarray | None = None) -> Iterator[float | PlanResult]:
+             key_joints: np.ndarray | None = None, guide=None) -> Iterator[float | PlanResult]:
         """``base_ctrl`` [steps, nu]: the reference's PD targets of each control step;
         ``ref_qpos``/``ref_qvel`` [steps, ...]: the reference after each step; ``key_steps``:
         indices of steps ending on a key; ``xfrc`` [steps * substeps, nbody * 6] or None:
         pushes per physics step; ``key_joints`` [len(key_steps), J] bool or None: the joints
-        each key sets (partial keys aim only at those). Yields progress, then the result."""
+        each key sets (partial keys aim only at those); ``guide`` (a ``PolicyGuide``) or None:
+        corrects the base from each candidate's state at every control step. Yields progress,
+        then the result."""
         from mujoco import rollout
 
         steps = len(base_ctrl)
@@ -219,7 +224,7 @@ class SamplingPlanner:
         if key_joints is not None:
             joints = np.ones((steps, np.shape(key_joints)[1]), dtype=bool)
             joints[np.asarray(key_steps, dtype=int)] = key_joints
-        runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc, joints)
+        runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc, joints, guide)
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5A3C]))
         seg = self.config.segment_steps
         bounds = list(range(0, steps, seg)) + [steps]
@@ -260,8 +265,9 @@ class _Runner:
     """One segment's candidates: controls, one rollout call, costs, selection."""
 
     def __init__(self, planner: SamplingPlanner, rollout, base_ctrl, ref: Readings,
-                 at_key: np.ndarray, xfrc, key_joints: np.ndarray | None):
+                 at_key: np.ndarray, xfrc, key_joints: np.ndarray | None, guide=None):
         self.p, self.base, self.ref, self.at_key, self.xfrc = planner, base_ctrl, ref, at_key, xfrc
+        self.guide = guide
         self.key_joints = key_joints
         self.nu = planner.actuators.nu
         self.ncontrol = self.nu + (xfrc.shape[1] if xfrc is not None else 0)
@@ -316,6 +322,27 @@ class _Runner:
         i1 = np.minimum(i0 + 1, len(self.base) - 1)
         return self.base[i0] * (1.0 - w) + self.base[i1] * w
 
+    def _rollout(self, states: np.ndarray, ctrl: np.ndarray):
+        kwargs = dict(control_spec=self.control_spec, skip_checks=False)
+        ctrl = np.ascontiguousarray(ctrl)
+        if self.pool is not None:
+            return self.pool.rollout(self.p.model, self.datas, states, ctrl, **kwargs)
+        return self.rollout.rollout(self.p.model, self.datas[0], states, ctrl, **kwargs)
+
+    def _guided_rollout(self, states: np.ndarray, ctrl: np.ndarray, s0: int, length: int):
+        """One control step at a time, the guide's correction from each candidate's own state
+        added to its controls (``ctrl`` is updated in place, so the chain replays)."""
+        sub, nu = self.p.substeps, self.nu
+        out_state, out_sensors = [], []
+        for j in range(length):
+            part = slice(j * sub, (j + 1) * sub)
+            ctrl[:, part, :nu] += self.guide.residual(states, s0 + j)[:, None]
+            state, sensors = self._rollout(states, ctrl[:, part])
+            out_state.append(state)
+            out_sensors.append(sensors)
+            states = state[:, -1]
+        return np.concatenate(out_state, axis=1), np.concatenate(out_sensors, axis=1)
+
     def _search(self, beam: _Beam, s0: int, s1: int, samples: int, rng, stats) -> _Beam:
         p, sub = self.p, self.p.substeps
         n_beam = len(beam.state)
@@ -335,13 +362,10 @@ class _Runner:
             push = np.broadcast_to(self.xfrc[None, s0 * sub:s1 * sub],
                                    (n, length * sub, self.xfrc.shape[1]))
             ctrl = np.concatenate([ctrl, push], axis=-1)
-        kwargs = dict(control_spec=self.control_spec, skip_checks=False)
-        if self.pool is not None:
-            state, sensors = self.pool.rollout(p.model, self.datas, beam.state[parent], ctrl,
-                                               **kwargs)
+        if self.guide is not None:
+            state, sensors = self._guided_rollout(beam.state[parent], ctrl, s0, length)
         else:
-            state, sensors = self.rollout.rollout(p.model, self.datas[0], beam.state[parent],
-                                                  ctrl, **kwargs)
+            state, sensors = self._rollout(beam.state[parent], ctrl)
         stats.samples += n
         stats.physics_steps += n * length * sub
         ends = np.arange(length) * sub + sub - 1

@@ -70,6 +70,9 @@ class InbetweenRequest:
     planner_config: object | None = None
     """A whole ``planner.PlannerConfig`` (measurement scripts, the trainer's bake); None: the
     defaults. ``budget``, when given, sets its samples."""
+    guide: bool = False
+    """The planner's base corrected by the policy (``policy_file``, or the bundled one) from
+    each candidate's state (``core.planner_guide``)."""
     out_fps: float = 30.0
     key_frames: tuple[float, ...] | None = None
     """The user's frame number of each key (for messages); None: times × ``out_fps``."""
@@ -90,8 +93,11 @@ class InbetweenRequest:
         if self.planner_config is not None and self.controller != "planner":
             raise UserError(f"a planner configuration applies to the planner only, not the "
                             f"{self.controller}")
-        if self.policy_file is not None and self.controller != "policy":
-            raise UserError("a policy file applies to the policy controller only")
+        if self.guide and self.controller != "planner":
+            raise UserError(f"a policy guides the planner only, not the {self.controller}")
+        if self.policy_file is not None and self.controller != "policy" and not self.guide:
+            raise UserError("a policy file applies only to the policy controller and the "
+                            "planner's guide")
 
     def frames(self) -> np.ndarray:
         if self.key_frames is not None:
@@ -116,9 +122,10 @@ class Plan:
 
 
 def load_controller(controller: str, policy_file: str | None = None,
-                    budget: int | None = None, planner_config=None):
+                    budget: int | None = None, planner_config=None, guide: bool = False):
     """(controller, humanoid, PolicySpec or None) for one of ``CONTROLLERS`` (raises
-    PolicyError); the panel's policy check calls it too, so it checks what a bake would run."""
+    PolicyError); the panel's policy check calls it too, so it checks what a bake would run.
+    ``guide``: the planner's base is corrected by the policy at ``policy_file``."""
     from .controllers import KeyTracker
     from .defaults import default_humanoid
 
@@ -132,7 +139,8 @@ def load_controller(controller: str, policy_file: str | None = None,
 
         config = planner_config or PlannerConfig()
         config = config if budget is None else replace(config, samples=int(budget))
-        return SamplingPlanner(humanoid, config), humanoid, None
+        guide_policy = load_policy(policy_file, humanoid) if guide else None
+        return SamplingPlanner(humanoid, config, guide_policy), humanoid, None
     policy = load_policy(policy_file, humanoid)
     return policy, humanoid, policy.spec
 
@@ -184,7 +192,8 @@ def prepare(request: InbetweenRequest) -> Plan:
 
     request.check()
     controller, humanoid, spec = load_controller(request.controller, request.policy_file,
-                                                 request.budget, request.planner_config)
+                                                 request.budget, request.planner_config,
+                                                 request.guide)
     kind = request.reference or ref.preferred_reference(controller)
     warnings: list[str] = []
     reference = None

@@ -1,0 +1,58 @@
+"""A policy as the sampling planner's guide: its PD targets become the candidates' base.
+
+The planner's unguided base is the reference's PD targets, the same for every candidate; it
+has no feedback, so the samples must find every correction. A guide adds the policy's own
+correction at every control step, computed from each candidate's own state (``residual``),
+and the sampled offsets go on top. The policy observes what it observes when it drives the
+body alone (the keys, or the dense reference for a tracking policy), so any exported policy
+that fits this build can guide.
+No bpy or torch here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .defaults import CONTROL_HZ
+from .features import features_from_datas
+from .motion import Motion
+from .observation import build_observation
+from .skeleton import JOINT_NAMES
+
+
+class PolicyGuide:
+    """``residual(states, step)``: the policy's PD targets minus the planner's base, [B, nu]."""
+
+    def __init__(self, policy, model, layout, obs_keys: Motion, base_ctrl: np.ndarray):
+        import mujoco
+
+        self._mj, self.model, self.layout = mujoco, model, layout
+        self.policy, self.obs_keys, self.base = policy, obs_keys, base_ctrl
+        self.body_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
+                                  for n in JOINT_NAMES])
+        self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.datas: list = []
+        self.evaluations = 0
+
+    def _datas(self, n: int) -> list:
+        while len(self.datas) < n:
+            self.datas.append(self._mj.MjData(self.model))
+        return self.datas[:n]
+
+    def residual(self, states: np.ndarray, step: int) -> np.ndarray:
+        """The policy's correction at control step ``step`` from each of ``states``
+        [B, nstate] (full physics states, as ``mujoco.rollout`` takes them)."""
+        mj = self._mj
+        datas = self._datas(len(states))
+        for d, s in zip(datas, states):
+            mj.mj_setState(self.model, d, s, self.spec)
+            mj.mj_forward(self.model, d)
+        feats = features_from_datas(self.model, datas, self.layout, self.body_ids)
+        keys = self.obs_keys
+        # the nudge keeps a step on a key in that key's window, as the stepped engine does
+        cur, nxt, tta = keys.window(np.full(len(states), step / CONTROL_HZ + 1e-9))
+        obs = build_observation(feats, keys.root_pos_m[cur], keys.local_quat_wxyz[cur],
+                                keys.root_pos_m[nxt], keys.local_quat_wxyz[nxt], tta)
+        base = np.broadcast_to(self.base[step], (len(states), self.base.shape[1]))
+        self.evaluations += len(states)
+        return self.policy.act(obs, base) - base

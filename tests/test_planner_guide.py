@@ -1,0 +1,61 @@
+"""The policy as the planner's guide: a correction from every candidate's own state."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+from fixture_paths import BANDAI_10S
+
+from blender_addon.core.clip import load_bvh_clip
+from blender_addon.core.defaults import CONTROL_HZ, default_humanoid
+from blender_addon.core.features import reference_qpos_qvel
+from blender_addon.core.keyframes import keys_every
+from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
+from blender_addon.core.planner import PlannerConfig, SamplingPlanner
+from blender_addon.core.planner_guide import PolicyGuide
+from blender_addon.core.reference import engine_reference
+from blender_addon.core.request import InbetweenRequest, load_policy, run
+
+
+def _inputs(planner, reference, steps):
+    """Start state, reference states and PD base of the planner's own simulation."""
+    root, rot = reference.root_pos_m[:steps + 1], reference.local_quat_wxyz[:steps + 1]
+    qpos, qvel = reference_qpos_qvel(planner.model, planner.layout, root, rot, CONTROL_HZ)
+    base = planner.actuators.ctrl_from_pose(rot[1:])
+    return qpos, qvel, base
+
+
+def test_a_guided_plan_asks_the_policy_at_every_step_of_every_candidate_and_replays():
+    clip = load_bvh_clip(BANDAI_10S).clip
+    keys = keys_every(clip.cut(0, 61), 1.0)
+    reference, _, _ = engine_reference(keys, "kinematic", KinematicModel(DEFAULT_KINEMATIC_FILE))
+    humanoid = default_humanoid()
+    policy = load_policy(None, humanoid)
+    config = PlannerConfig(samples=30, key_retries=0, threads=1)
+    planner = SamplingPlanner(humanoid, config, policy)
+    steps = 60
+    qpos, qvel, base = _inputs(planner, reference, steps)
+    on_body = reference.on_skeleton(humanoid.skeleton)
+    obs_keys = replace(on_body, times_s=on_body.times_s - on_body.times_s[0])
+    guide = PolicyGuide(policy, planner.model, planner.layout, obs_keys, base)
+    args = (qpos[0], qvel[0], base, qpos[1:], qvel[1:], np.array([29, 59]))
+    *_, guided = planner.plan(*args, guide=guide)
+    *_, plain = planner.plan(*args)
+    assert guide.evaluations == guided.stats.samples * config.segment_steps
+    assert not np.array_equal(guided.qpos, plain.qpos)
+    start = planner.start_state(qpos[0], qvel[0])
+    state, _ = mujoco.rollout.rollout(planner.model, mujoco.MjData(planner.model), start[None],
+                                      guided.ctrl[None], control_spec=mujoco.mjtState.mjSTATE_CTRL)
+    replayed = state[0, planner.substeps - 1::planner.substeps, 1:1 + planner.model.nq]
+    np.testing.assert_array_equal(replayed, guided.qpos[1:])
+
+
+def test_the_request_guides_the_planner_with_the_bundled_policy():
+    clip = load_bvh_clip(BANDAI_10S).clip
+    keys = keys_every(clip.cut(0, 31), 1.0)
+    *_, result = run(InbetweenRequest(keys, budget=20, guide=True))
+    assert result.report.to_dict()["planner"]["guide"] == "policy policy.onnx"
+    *_, plain = run(InbetweenRequest(keys, budget=20))
+    assert plain.report.to_dict()["planner"]["guide"] is None
