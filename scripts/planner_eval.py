@@ -1,7 +1,8 @@
 """Measure the sampling planner on whole BVH clips, keys every 1 s, fully physical.
 
     python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
-        [--key-retries N] [--offset-memory RHO] [--seed N] [--random-pushes SEED] [--guide]
+        [--key-retries N] [--offset-memory RHO] [--seed N] [--random-pushes SEED]
+        [--guide [--policy FILE]]
         [--out results.json]
 
 Per clip: falls, key MPJPE and key root error, in-between MPJPE against the mocap and the keys'
@@ -37,7 +38,7 @@ from blender_addon.core.request import InbetweenRequest, RandomPushes, run  # no
 
 def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
                   push_seed: int | None, model_file: Path, seed: int = 0,
-                  guide: bool = False) -> dict:
+                  guide: bool = False, policy_file: Path | None = None) -> dict:
     clip = without_bind_pose(load_bvh_clip(path).clip)
     if seconds is not None:
         n = min(clip.num_frames, int(round(seconds * clip.fps)) + 1)
@@ -46,6 +47,7 @@ def evaluate_clip(path: Path, config: PlannerConfig, seconds: float | None,
     humanoid = default_humanoid()
     request = InbetweenRequest(
         keys, planner_config=config, kinematic_model_file=str(model_file), seed=seed, guide=guide,
+        policy_file=str(policy_file) if policy_file else None,
         random_pushes=RandomPushes(push_seed) if push_seed is not None else None)
     t0 = time.perf_counter()
     res = inbetween_result(run(request))
@@ -102,7 +104,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--kinematic-model", type=Path, default=DEFAULT_KINEMATIC_FILE,
                    help="the learned reference's model (default: the bundled one)")
     p.add_argument("--guide", action="store_true",
-                   help="the bundled policy corrects the planner's base from each candidate")
+                   help="a policy corrects the planner's base from each candidate's state")
+    p.add_argument("--policy", type=Path, default=None,
+                   help="the guide's policy file (default: the bundled one)")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     config = PlannerConfig(samples=args.samples, noise_scale=args.noise,
@@ -111,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,
-                            args.seed, args.guide)
+                            args.seed, args.guide, args.policy)
         rows.append(row)
         print(f"{row['clip']}: {row['duration_s']:.1f} s, falls {row['fall_times_s'] or 'none'}, "
               f"key {100 * row['key_mpjpe_m']:.1f} cm (root {100 * row['key_root_error_m']:.1f}), "
