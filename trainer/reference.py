@@ -13,8 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from blender_addon.core.features import Features, features_from_datas, reference_qpos_qvel
-from blender_addon.core.skeleton import JOINT_NAMES
+from blender_addon.core.features import (
+    Features,
+    features_from_datas,
+    joint_body_ids,
+    reference_qpos_qvel,
+)
 
 from .data import CONTROL_FPS, ClipSet
 from .errors import DataError
@@ -26,8 +30,7 @@ def batched_reference_features(model, layout, qpos: np.ndarray, qvel: np.ndarray
     """Features of states ``qpos`` [T, nq], ``qvel`` [T, nv] (kinematics only, no dynamics)."""
     import mujoco
 
-    body_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
-                         for n in JOINT_NAMES])
+    body_ids = joint_body_ids(model)
     datas = [mujoco.MjData(model) for _ in range(min(CHUNK, len(qpos)))]
     parts = []
     for start in range(0, len(qpos), CHUNK):

@@ -25,7 +25,7 @@ from .features import features_from_datas, reference_qpos_qvel
 from .humanoid import HumanoidModel, build_humanoid
 from .kinematics import forward_kinematics, qpos_to_pose
 from .motion import Motion
-from .observation import build_observation
+from .observation import observe
 from .reference import slerp_reference
 from .rotations import heading_angle, wrap_angle
 from .sim import BatchSim, Push, lead_targets, push_seed, random_pushes
@@ -202,18 +202,11 @@ def _stepped(run: _Run, controller, assist: float) -> Iterator[float]:
     if assist > 0.0:
         ref_root, ref_rot = run.motion.sample(t_now)
         ref_vel = (run.motion.sample(t_now + 1.0 / CONTROL_HZ)[0] - ref_root) * CONTROL_HZ
-    # the key window at each step's start time; the nudge keeps a step that falls on a key
-    # in that key's window despite rounding (t_next - 1/30 can land 1 ulp before it)
-    obs_keys = run.obs_keys
-    cur_all, nxt_all, tta_all = obs_keys.window(t_now + 1e-9)
     obs = np.zeros((1, 0), dtype=np.float32)
     for s in range(steps):
         if controller.observation is not None:
             feats = features_from_datas(sim.model, sim.datas, sim.layout, sim.body_ids)
-            cur, nxt = cur_all[s:s + 1], nxt_all[s:s + 1]
-            obs = build_observation(feats, obs_keys.root_pos_m[cur],
-                                    obs_keys.local_quat_wxyz[cur], obs_keys.root_pos_m[nxt],
-                                    obs_keys.local_quat_wxyz[nxt], tta_all[s:s + 1])
+            obs = observe(feats, run.obs_keys, t_now[s:s + 1])
         if assist > 0.0:
             sim.set_assist(np.array([0]), np.array([assist]), ref_root[s:s + 1],
                            ref_rot[s:s + 1, 0], ref_vel[s:s + 1])

@@ -60,6 +60,13 @@ def _local_ang_vel(layout: QposLayout, qvel: np.ndarray) -> np.ndarray:
     return out
 
 
+def joint_body_ids(model) -> np.ndarray:
+    """[J] MuJoCo body ids of the skeleton's joints, in ``JOINT_NAMES`` order."""
+    import mujoco
+
+    return np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in JOINT_NAMES])
+
+
 def features_from_datas(model, datas, layout: QposLayout, body_ids: np.ndarray) -> Features:
     """Features of MjData objects whose kinematics are current (after mj_step/mj_forward)."""
     import mujoco
@@ -102,8 +109,7 @@ def reference_features(model, layout: QposLayout, root_pos_m: np.ndarray,
 
     qpos, qvel = reference_qpos_qvel(model, layout, root_pos_m, local_quat_wxyz, fps)
     d = mujoco.MjData(model)
-    body_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
-                         for n in JOINT_NAMES])
+    body_ids = joint_body_ids(model)
     frames = []
     for q, v in zip(qpos, qvel):
         d.qpos[:] = q

@@ -107,5 +107,15 @@ def build_observation(sim: Features, key_cur_root_m: np.ndarray, key_cur_quat: n
     return obs
 
 
+def observe(sim: Features, keys, t_s: np.ndarray) -> np.ndarray:
+    """[N, OBS_DIM] for characters ``sim`` at times ``t_s`` [N] of ``keys`` (a ``Motion``: the
+    keys, or the dense reference a tracking policy observes)."""
+    # the nudge keeps a step that falls on a key in that key's window despite rounding
+    # (t_next - 1/30 can land 1 ulp before it)
+    cur, nxt, tta = keys.window(np.asarray(t_s, dtype=np.float64) + 1e-9)
+    return build_observation(sim, keys.root_pos_m[cur], keys.local_quat_wxyz[cur],
+                             keys.root_pos_m[nxt], keys.local_quat_wxyz[nxt], tta)
+
+
 def relative_to(q_parent: np.ndarray, q: np.ndarray) -> np.ndarray:
     return quat_mul(quat_conj(q_parent), q)

@@ -14,10 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from .defaults import CONTROL_HZ
-from .features import features_from_datas
+from .features import features_from_datas, joint_body_ids
 from .motion import Motion
-from .observation import build_observation
-from .skeleton import JOINT_NAMES
+from .observation import observe
 
 
 class PolicyGuide:
@@ -28,8 +27,7 @@ class PolicyGuide:
 
         self._mj, self.model, self.layout = mujoco, model, layout
         self.policy, self.obs_keys, self.base = policy, obs_keys, base_ctrl
-        self.body_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
-                                  for n in JOINT_NAMES])
+        self.body_ids = joint_body_ids(model)
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.datas: list = []
         self.evaluations = 0
@@ -48,11 +46,7 @@ class PolicyGuide:
             mj.mj_setState(self.model, d, s, self.spec)
             mj.mj_forward(self.model, d)
         feats = features_from_datas(self.model, datas, self.layout, self.body_ids)
-        keys = self.obs_keys
-        # the nudge keeps a step on a key in that key's window, as the stepped engine does
-        cur, nxt, tta = keys.window(np.full(len(states), step / CONTROL_HZ + 1e-9))
-        obs = build_observation(feats, keys.root_pos_m[cur], keys.local_quat_wxyz[cur],
-                                keys.root_pos_m[nxt], keys.local_quat_wxyz[nxt], tta)
+        obs = observe(feats, self.obs_keys, np.full(len(states), step / CONTROL_HZ))
         base = np.broadcast_to(self.base[step], (len(states), self.base.shape[1]))
         self.evaluations += len(states)
         return self.policy.act(obs, base) - base
