@@ -13,7 +13,7 @@ from blender_addon.core.kinematics import forward_kinematics
 from blender_addon.core.rotations import quat_from_yaw, quat_mul, quat_rotate
 from blender_addon.core.skeleton import JOINT_NAMES
 from trainer.data import ClipSet
-from trainer.kinematic.train import parse_weights, speed_copies
+from trainer.kinematic.train import parse_weights, reversed_copies, speed_copies
 from trainer.kinematic.windows import (
     MIRROR_CONTACTS,
     MIRROR_JOINTS,
@@ -125,3 +125,19 @@ def test_an_input_clip_bounds_what_out_of_range_features_do():
     with torch.no_grad():
         assert torch.equal(net(far, tau)[0], net(farther, tau)[0])
         assert not torch.equal(net(far, tau)[0], net(far * 0.1, tau)[0])
+
+
+def test_reversed_copies_walk_the_listed_contents_backwards(walk):
+    root, rot = walk
+    names = ("dataset-2_walk_normal_001", "dataset-2_run_normal_001")
+    clips = reversed_copies(ClipSet(names, (root, root), (rot, rot)), "walk, walk-back")
+    assert clips.names == (*names, "dataset-2_walk_normal_001@reversed")  # runs stay as they are
+    back_root, back_rot = clips.root_pos_m[2], clips.local_quat_wxyz[2]
+    np.testing.assert_array_equal(back_root, root[::-1])
+    np.testing.assert_array_equal(back_rot, rot[::-1])
+    # the walk goes the way its feet point, its reversal the other way
+    _, pos = forward_kinematics(SK, root, rot)
+    facing = (pos[:, JOINT_NAMES.index("Toes_L")] - pos[:, JOINT_NAMES.index("Foot_L")]).mean(0)
+    step = lambda r: r[-1, :2] - r[0, :2]  # noqa: E731
+    assert np.dot(step(root), facing[:2]) > 0 > np.dot(step(back_root), facing[:2])
+    assert reversed_copies(clips, "") is clips

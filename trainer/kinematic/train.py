@@ -63,6 +63,24 @@ def speed_copies(clips, speed_range: float, copies: int):
     return ClipSet(tuple(names), tuple(roots), tuple(rots), clips.skipped)
 
 
+def reversed_copies(clips, contents: str):
+    """``clips`` plus a time-reversed copy of each clip whose content (the name's second
+    ``_`` field) is listed in ``contents`` (comma-separated)."""
+    wanted = {c.strip() for c in contents.split(",") if c.strip()}
+    if not wanted:
+        return clips
+    from trainer.data import ClipSet
+
+    names, roots, rots = list(clips.names), list(clips.root_pos_m), list(clips.local_quat_wxyz)
+    for n, r, q in zip(clips.names, clips.root_pos_m, clips.local_quat_wxyz):
+        parts = n.split("_")
+        if len(parts) > 1 and parts[1] in wanted:
+            names.append(f"{n}@reversed")
+            roots.append(np.ascontiguousarray(r[::-1]))
+            rots.append(np.ascontiguousarray(q[::-1]))
+    return ClipSet(tuple(names), tuple(roots), tuple(rots), clips.skipped)
+
+
 def parse_weights(text: str) -> dict[str, float]:
     """ "dataset-1=2,dataset-2=1" -> {"dataset-1": 2.0, "dataset-2": 1.0}."""
     out = {}
@@ -199,7 +217,9 @@ def run_train(cfg: TrainConfig, model_cfg: ModelConfig, log=print, clips=None,
     t0 = time.perf_counter()
     train, val, split = split_clips(cfg) if clips is None else (*clips, None)
     skeleton = default_humanoid().skeleton
-    sampler = WindowSampler(speed_copies(train, cfg.speed_range, cfg.speed_copies), skeleton,
+    augmented = speed_copies(reversed_copies(train, cfg.reverse_contents), cfg.speed_range,
+                             cfg.speed_copies)
+    sampler = WindowSampler(augmented, skeleton,
                             parse_weights(cfg.source_weight))
     mean, std = feature_stats(sampler, cfg, rng)
     net = KinematicNet(model_cfg, mean, std)
