@@ -77,10 +77,9 @@ class TrainConfig:
     speed_copies: int = 0
     """Number of re-timed copies (speeds ``linspace(1 - r, 1 + r, copies + 1)`` without 1)."""
     reverse_contents: str = ""
-    """Contents (the clip name's second field, e.g. "walk,walk-left") whose training clips are
-    also played backwards in time, before the speed copies: a forward walk reversed lands
-    toes first and steps backwards, as a walk back does (the data has few walks back); empty:
-    none."""
+    """Bandai-Namco contents (e.g. "walk,walk-left") whose training clips are also played
+    backwards in time, before the speed copies: a forward walk reversed lands toes first and
+    steps backwards, as a walk back does (the data has few walks back); empty: none."""
     w_pos: float = 2.0
     """Weight of the L1 loss on global joint positions (m), through forward kinematics."""
     w_rot: float = 1.0

@@ -64,17 +64,17 @@ def speed_copies(clips, speed_range: float, copies: int):
 
 
 def reversed_copies(clips, contents: str):
-    """``clips`` plus a time-reversed copy of each clip whose content (the name's second
-    ``_`` field) is listed in ``contents`` (comma-separated)."""
+    """``clips`` plus a time-reversed copy of each clip whose Bandai-Namco content
+    (``BANDAI_NAME``) is listed in ``contents`` (comma-separated)."""
     wanted = {c.strip() for c in contents.split(",") if c.strip()}
     if not wanted:
         return clips
-    from trainer.data import ClipSet
+    from trainer.data import BANDAI_NAME, ClipSet
 
     names, roots, rots = list(clips.names), list(clips.root_pos_m), list(clips.local_quat_wxyz)
     for n, r, q in zip(clips.names, clips.root_pos_m, clips.local_quat_wxyz):
-        parts = n.split("_")
-        if len(parts) > 1 and parts[1] in wanted:
+        m = BANDAI_NAME.match(n)
+        if m is not None and m["content"] in wanted:
             names.append(f"{n}@reversed")
             roots.append(np.ascontiguousarray(r[::-1]))
             rots.append(np.ascontiguousarray(q[::-1]))
