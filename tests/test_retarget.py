@@ -215,3 +215,35 @@ def test_auto_mapper_finds_the_root_where_the_spine_branches_off_above_the_pelvi
     assert [mapping[f"{j}_L"] for j in ("UpperLeg", "LowerLeg", "Foot", "Toes", "LowerArm")] == [
         "CC_Base_L_Thigh", "CC_Base_L_Calf", "CC_Base_L_Foot", "CC_Base_L_ToeBase",
         "CC_Base_L_Forearm"]
+
+
+def test_a_performer_of_other_proportions_maps_to_the_same_canonical_motion(tmp_path,
+                                                                           default_humanoid):
+    """Every bone 0.9-1.1 × its length (the legs one common factor, with the root's travel:
+    the same motion by a performer of other proportions) gives the same motion on the
+    humanoid: the retarget carries rotations and scales the root path with the legs, so
+    bone-length scaling of the training mocap is no augmentation at all."""
+    from blender_addon.core.bvh import read_bvh, write_bvh
+    from blender_addon.core.kinematics import forward_kinematics
+
+    rng = np.random.default_rng(0)
+    motion = read_bvh(BANDAI_WALK)
+    legs = 1.08
+    for j, joint in enumerate(motion.joints):
+        factor = legs if ("Leg" in joint.name or joint.name.startswith(("Foot", "Toes"))) \
+            else rng.uniform(0.9, 1.1)
+        joint.offset = joint.offset * factor
+        if joint.end_site is not None:
+            joint.end_site = joint.end_site * factor
+        cols = motion.channel_slice(j).start + np.array(
+            [i for i, c in enumerate(joint.channels) if "position" in c], dtype=int)
+        motion.channel_values[:, cols] *= legs
+    write_bvh(motion, tmp_path / "other_proportions.bvh")
+    sk = default_humanoid.skeleton
+    a = load_bvh_clip(BANDAI_WALK).clip.on_skeleton(sk)
+    b = load_bvh_clip(tmp_path / "other_proportions.bvh").clip.on_skeleton(sk)
+    assert rotation_error_deg(a.local_quat_wxyz, b.local_quat_wxyz).max() < 0.5
+    pos_a = forward_kinematics(sk, a.root_pos_m, a.local_quat_wxyz)[1]
+    pos_b = forward_kinematics(sk, b.root_pos_m, b.local_quat_wxyz)[1]
+    assert np.linalg.norm(pos_a - pos_b, axis=-1).max() < 2e-3
+    assert np.linalg.norm(a.root_pos_m[-1] - a.root_pos_m[0]) > 1.0  # it walks somewhere
