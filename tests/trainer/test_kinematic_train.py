@@ -159,3 +159,30 @@ def test_a_run_resumed_from_its_checkpoint_ends_with_the_uninterrupted_runs_weig
     assert [r["step"] for r in resumed["history"]] == [r["step"] for r in full["history"]]
     assert resumed["history"][-1]["val"] == full["history"][-1]["val"]
     assert float(a["head.weight"].abs().max()) > 0  # it trained: the head left zero
+
+
+def test_clearance_loss_is_the_gap_peak_height_error_of_each_foot_joint(walk):
+    """Untrained, the net is the keys' interpolation, whose swing feet stay low: the clearance
+    term is the mean |highest point over the gap| error of the foot joints, counted in the
+    total with its weight."""
+    from trainer.kinematic.train import losses
+    from trainer.kinematic.windows import CONTACT_IDX
+
+    batch = WindowSampler(walk, SKELETON).sample(np.random.default_rng(1), 16, 30, (15, 60))
+    b = to_torch(batch)
+    net = KinematicNet(ModelConfig(hidden=16, layers=1), torch.zeros(FEATURE_DIM),
+                       torch.ones(FEATURE_DIM))
+    offsets = torch.from_numpy(SKELETON.offsets_m).float()
+    planted = torch.zeros(len(CONTACT_IDX))
+    with torch.no_grad():
+        on = losses(net, b, offsets, planted, TrainConfig(w_clearance=2.0))
+        off = losses(net, b, offsets, planted, TrainConfig(w_clearance=0.0))
+    n, f = batch.base_root.shape[:2]
+    _, pos = forward_kinematics(SKELETON, batch.base_root.reshape(-1, 3),
+                                batch.base_rot.reshape(n * f, -1, 4))
+    peak = pos.reshape(n, f, -1, 3)[:, :, CONTACT_IDX, 2].max(axis=1)
+    want = np.abs(peak - batch.gt_pos[:, :, CONTACT_IDX, 2].max(axis=1)).mean()
+    assert float(on["clearance"]) == pytest.approx(want, abs=1e-4)
+    assert want > 0.01  # slerp's swing feet are centimetres too low
+    assert "clearance" not in off
+    assert float(on["total"] - off["total"]) == pytest.approx(2.0 * want, abs=2e-4)

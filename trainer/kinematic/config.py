@@ -94,6 +94,10 @@ class TrainConfig:
     w_jerk: float = 0.0
     """Weight of the L1 loss on the third frame differences of global joint positions (m per
     frame³) against the mocap's: penalises the high sine modes' wobble; 0: none."""
+    w_clearance: float = 0.0
+    """Weight of the L1 loss on each foot joint's highest point over the gap (m) against the
+    mocap's: a model unsure of a step's timing averages the swing foot low, and a foot that
+    barely lifts trips the simulated body; 0: none."""
     seed: int = 0
     """Seed of the window draws and the initial weights."""
     threads: int = 1

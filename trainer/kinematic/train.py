@@ -117,9 +117,13 @@ def losses(net: KinematicNet, b: dict[str, torch.Tensor], offsets: torch.Tensor,
            "contact": F.binary_cross_entropy_with_logits(logits, b["gt_contact"])}
     if cfg.w_jerk > 0:
         out["jerk"] = (_third_diff(pos) - _third_diff(b["gt_pos"])).abs().mean()
+    if cfg.w_clearance > 0:
+        peak_true = b["gt_pos"][:, :, CONTACT_IDX, 2].amax(dim=1)
+        out["clearance"] = (feet[..., 2].amax(dim=1) - peak_true).abs().mean()
     out["total"] = (cfg.w_pos * out["pos"] + cfg.w_rot * out["rot"] + cfg.w_skate * out["skate"]
                     + cfg.w_penetration * out["penetration"] + cfg.w_contact * out["contact"]
-                    + cfg.w_jerk * out.get("jerk", 0.0))
+                    + cfg.w_jerk * out.get("jerk", 0.0)
+                    + cfg.w_clearance * out.get("clearance", 0.0))
     return out
 
 
