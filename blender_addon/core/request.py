@@ -119,6 +119,7 @@ class Plan:
     pushes: list[Push]
     warnings: list[str] = field(default_factory=list)
     policy_summary: str = ""
+    reference_model: object = None  # the kinematic model that made ``reference``
 
 
 def load_controller(controller: str, policy_file: str | None = None,
@@ -196,7 +197,7 @@ def prepare(request: InbetweenRequest) -> Plan:
                                                  request.guide)
     kind = request.reference or ref.preferred_reference(controller)
     warnings: list[str] = []
-    reference = None
+    reference = model = None
     if kind == "kinematic":
         model = load_kinematic_model(request.kinematic_model_file)
         spacing = key_spacing(request.frames(), request.fps(), tuple(model.spec.key_interval_s),
@@ -211,7 +212,7 @@ def prepare(request: InbetweenRequest) -> Plan:
         warnings += [spacing.warning()] if spacing.warning() else []
     summary = spec.summary() if spec is not None else controller.name
     return Plan(controller, humanoid, reference, kind, request_pushes(request), warnings,
-                summary)
+                summary, model if reference is not None else None)
 
 
 def run(request: InbetweenRequest) -> Iterator[float | object]:
@@ -224,7 +225,7 @@ def run(request: InbetweenRequest) -> Iterator[float | object]:
     for item in run_inbetween(request.keys, controller=plan.controller, humanoid=plan.humanoid,
                               pushes=plan.pushes, seed=request.seed, out_fps=request.out_fps,
                               assist=float(request.assist), key_frames=frames,
-                              reference=plan.reference):
+                              reference=plan.reference, reference_model=plan.reference_model):
         if isinstance(item, InbetweenResult):
             item.report.extra.update(
                 reference=plan.reference_kind, warnings=plan.warnings, policy=plan.policy_summary,
