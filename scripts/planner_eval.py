@@ -107,14 +107,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="a policy corrects the planner's base from each candidate's state")
     p.add_argument("--policy", type=Path, default=None,
                    help="the guide's policy file (default: the bundled one)")
-    p.add_argument("--reanchor-keys", action="store_true",
-                   help="make the learned reference again from each key's simulated pose")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     config = PlannerConfig(samples=args.samples, noise_scale=args.noise,
                            key_retries=args.key_retries, offset_memory=args.offset_memory,
-                           contact_timeconst_s=args.contact_timeconst,
-                           reanchor_keys=args.reanchor_keys)
+                           contact_timeconst_s=args.contact_timeconst)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

@@ -95,7 +95,6 @@ class _Run:
     base_ctrl: np.ndarray  # [steps, nu] PD targets at every step's end, with the lead
     min_hips_m: float
     min_head_m: float
-    reference_model: object = None  # the kinematic model that made ``motion``, or None
 
 
 @dataclass
@@ -138,32 +137,22 @@ def _set_up(keys: Motion, controller, humanoid: HumanoidModel, reference: Motion
             sim.close()
             raise UserError(f"push on unknown body {p.body!r}; bodies: {', '.join(sim.body_id)}")
     steps = int(round(sim_keys.duration_s * CONTROL_HZ))
-    base = _targets(sim, motion, steps, float(getattr(controller, "velocity_lead_s", 0.0)))
+    # PD targets at every step's end, t + 1/30, led (if the controller asks) by the motion's
+    # velocity: one grid from 0 to one step past the last holds "before", "at" and "after"
+    grid = sim.actuators.ctrl_from_pose(motion.sample(np.arange(steps + 2) / CONTROL_HZ)[1])
+    base = lead_targets(grid[1:-1], grid[:-2], grid[2:], 1.0 / CONTROL_HZ,
+                        float(getattr(controller, "velocity_lead_s", 0.0)))
     rest_hips = humanoid.skeleton.offsets_m[0, 2]
     return _Run(sim, sim_keys, motion, obs_keys, schedule, steps, base,
                 min_hips_fraction * rest_hips, 0.5 * rest_hips)
-
-
-def _targets(sim: BatchSim, motion: Motion, steps: int, lead_s: float) -> np.ndarray:
-    """PD targets [steps, nu] at every step's end, t + 1/30, led by ``lead_s`` of the motion's
-    velocity: one grid from 0 to one step past the last holds "before", "at" and "after"."""
-    grid = sim.actuators.ctrl_from_pose(motion.sample(np.arange(steps + 2) / CONTROL_HZ)[1])
-    return lead_targets(grid[1:-1], grid[:-2], grid[2:], 1.0 / CONTROL_HZ, lead_s)
-
-
-def _reference_states(sim: BatchSim, motion: Motion, steps: int
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """The motion's qpos [steps + 1, nq] and qvel at every control step from 0."""
-    root, rot = motion.sample(np.arange(steps + 1) / CONTROL_HZ)
-    return reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
 
 
 def run_inbetween(keys: Motion, controller: Controller | None = None,
                   humanoid: HumanoidModel | None = None, pushes: list[Push] | None = None,
                   random_push_seed: int | None = None, seed: int = 0, out_fps: float = 30.0,
                   min_hips_fraction: float = 0.45, assist: float = 0.0,
-                  key_frames: np.ndarray | None = None, reference: Motion | None = None,
-                  reference_model=None) -> Iterator[float | InbetweenResult]:
+                  key_frames: np.ndarray | None = None, reference: Motion | None = None
+                  ) -> Iterator[float | InbetweenResult]:
     """Yield progress in [0, 1] after each control step (planner: each segment), then the
     result.
 
@@ -175,9 +164,7 @@ def run_inbetween(keys: Motion, controller: Controller | None = None,
     planner's PD targets and cost, the assist's target, a tracking policy's observation. A
     tracking policy without one gets the keys' slerp (the paper's baseline); a keys-only policy
     always sees the keys. Reports are always against the keys. ``seed`` draws the planner's
-    samples and, combined with ``random_push_seed``, the random pushes. ``reference_model``:
-    the kinematic model that made ``reference``; a planner whose config says
-    ``reanchor_keys`` has it make the reference again from each key's simulated pose."""
+    samples and, combined with ``random_push_seed``, the random pushes."""
     from .request import check_assist
 
     t_start = time.perf_counter()
@@ -190,7 +177,6 @@ def run_inbetween(keys: Motion, controller: Controller | None = None,
     if random_push_seed is not None:
         schedule += random_pushes(push_seed(random_push_seed, seed), duration)
     run = _set_up(keys, controller, humanoid, reference, schedule, min_hips_fraction)
-    run.reference_model = reference_model if reference is not None else None
     try:
         drive = _planned(run, controller, seed) if planned else _stepped(run, controller, assist)
         motion = yield from drive
@@ -258,7 +244,9 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
     and contact checks as a stepped run; returns a ``_Simulated``."""
     sim, steps = run.sim, run.steps
     qpos0, qvel0 = _start_state(sim, run.motion)
-    ref_qpos, ref_qvel = _reference_states(sim, run.motion, steps)
+    times = np.arange(steps + 1) / CONTROL_HZ
+    root, rot = run.motion.sample(times)
+    ref_qpos, ref_qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
     key_steps = np.round(run.sim_keys.times_s[1:] * CONTROL_HZ).astype(int) - 1
     planned = (key_steps >= 0) & (key_steps < steps)
     joint_set = run.sim_keys.joint_set
@@ -266,8 +254,7 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
     guide = _guide(run, planner)
     for item in planner.plan(qpos0, qvel0, run.base_ctrl, ref_qpos[1:], ref_qvel[1:],
                              key_steps[planned], _push_forces(run), seed,
-                             None if joint_set is None else joint_set[1:][planned], guide,
-                             _reanchor(run, planner)):
+                             None if joint_set is None else joint_set[1:][planned], guide):
         if isinstance(item, float):
             yield item
         else:
@@ -294,35 +281,10 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
                          "guide": guide.policy.name if guide is not None else None,
                          "samples": st.samples, "segments": st.segments,
                          "backtracks": st.backtracks, "redone_segments": st.redone_segments,
-                         "key_retries": st.key_retries, "reanchored_keys": st.reanchored,
+                         "key_retries": st.key_retries,
                          "cost_per_key": _cost_per_key(plan, key_steps, planner),
                          "physics_steps": st.physics_steps, "dead_ends_s": st.dead_ends_s}}
     return _Simulated(plan.qpos, plan.qvel, falls, max_pen, np.zeros(steps), extra)
-
-
-def _reanchor(run: _Run, planner):
-    """The planner's ``reanchor``: the learned reference made again through the keys with the
-    key just planned replaced by the simulated pose there, so the motion to the next key
-    starts where the body is (its step, its lag) instead of where the key was."""
-    model = run.reference_model
-    if model is None or not getattr(planner.config, "reanchor_keys", False):
-        return None
-    sim, keys = run.sim, run.sim_keys
-    lead = float(getattr(planner, "velocity_lead_s", 0.0))
-
-    def reanchor(step: int, qpos: np.ndarray):
-        j = int(np.argmin(np.abs(keys.times_s - (step + 1) / CONTROL_HZ)))
-        root, local = qpos_to_pose(sim.layout, qpos[None])
-        r, q = keys.root_pos_m.copy(), keys.local_quat_wxyz.copy()
-        r[j], q[j] = root[0], local[0]
-        result = model.inbetween(replace(keys, root_pos_m=r, local_quat_wxyz=q),
-                                 out_fps=float(CONTROL_HZ), lock_feet=planner.config.lock_feet)
-        if result.implausible:
-            return None
-        ref_qpos, ref_qvel = _reference_states(sim, result.clip, run.steps)
-        return _targets(sim, result.clip, run.steps, lead), ref_qpos[1:], ref_qvel[1:]
-
-    return reanchor
 
 
 def _guide(run: _Run, planner):

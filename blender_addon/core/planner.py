@@ -101,9 +101,6 @@ class PlannerConfig:
     smooth_targets: bool = True
     """Interpolate the reference's targets between control steps at every physics step
     (False: hold each control step's target over its substeps, as a stepped controller)."""
-    reanchor_keys: bool = False
-    """Once a key's plan is final, make the learned reference again through the keys with
-    that key replaced by the simulated pose (the engine's ``reference_model``)."""
     contact_timeconst_s: float | None = None
     """Time constant of every contact in the planner's simulation (MuJoCo's ``solref``; the
     humanoid's own: 0.015 s), None: the humanoid's. Stiffer contacts let the feet sink less
@@ -125,7 +122,6 @@ class PlanStats:
     dead_ends_s: list[float] = field(default_factory=list)
     segments: int = 0
     key_retries: int = 0
-    reanchored: int = 0
 
 
 @dataclass
@@ -210,23 +206,18 @@ class SamplingPlanner:
     def plan(self, qpos0: np.ndarray, qvel0: np.ndarray, base_ctrl: np.ndarray,
              ref_qpos: np.ndarray, ref_qvel: np.ndarray, key_steps: np.ndarray,
              xfrc: np.ndarray | None = None, seed: int = 0,
-             key_joints: np.ndarray | None = None, guide=None, reanchor=None
-             ) -> Iterator[float | PlanResult]:
+             key_joints: np.ndarray | None = None, guide=None) -> Iterator[float | PlanResult]:
         """``base_ctrl`` [steps, nu]: the reference's PD targets of each control step;
         ``ref_qpos``/``ref_qvel`` [steps, ...]: the reference after each step; ``key_steps``:
         indices of steps ending on a key; ``xfrc`` [steps * substeps, nbody * 6] or None:
         pushes per physics step; ``key_joints`` [len(key_steps), J] bool or None: the joints
         each key sets (partial keys aim only at those); ``guide`` (a ``PolicyGuide``) or None:
-        corrects the base from each candidate's state at every control step; ``reanchor`` or
-        None: called as ``reanchor(step, qpos)`` once a key's plan is final, with the key's
-        step and the cheapest state's qpos there, it returns a new (base_ctrl, ref_qpos,
-        ref_qvel) of the same shapes, of which the steps after the key are followed from then
-        on (the reference made again from where the body is). Yields progress, then the
-        result."""
+        corrects the base from each candidate's state at every control step. Yields progress,
+        then the result."""
         from mujoco import rollout
 
         steps = len(base_ctrl)
-        ref = reference_readings(self.model, np.array(ref_qpos), np.array(ref_qvel))
+        ref = reference_readings(self.model, ref_qpos, ref_qvel)
         at_key = np.zeros(steps, dtype=bool)
         at_key[np.asarray(key_steps, dtype=int)] = True
         joints = None
@@ -262,16 +253,7 @@ class SamplingPlanner:
                     k = back
                     continue
                 beams.append(beam)
-                done = k
                 k = keys.after_segment(k, beams, stats)
-                if reanchor is not None and k == done + 1 and done in keys.key_steps:
-                    step = keys.key_steps[done]
-                    best = beams[-1]
-                    qpos = best.qpos[int(np.argmin(best.cost)), step - bounds[done]]
-                    new = reanchor(step, qpos)
-                    if new is not None:
-                        runner.follow_from(step + 1, *new)
-                        stats.reanchored += 1
                 yield bounds[k] / steps
         finally:
             runner.close()
@@ -284,8 +266,7 @@ class _Runner:
 
     def __init__(self, planner: SamplingPlanner, rollout, base_ctrl, ref: Readings,
                  at_key: np.ndarray, xfrc, key_joints: np.ndarray | None, guide=None):
-        self.p, self.ref, self.at_key, self.xfrc = planner, ref, at_key, xfrc
-        self.base = np.array(base_ctrl, dtype=np.float64, copy=True)
+        self.p, self.base, self.ref, self.at_key, self.xfrc = planner, base_ctrl, ref, at_key, xfrc
         self.guide = guide
         self.key_joints = key_joints
         self.nu = planner.actuators.nu
@@ -297,16 +278,6 @@ class _Runner:
         self.pool = rollout.Rollout(nthread=planner.threads) if planner.threads > 1 else None
         self.rollout = rollout
         self.history: list[float] = []
-
-    def follow_from(self, step: int, base_ctrl: np.ndarray, ref_qpos: np.ndarray,
-                    ref_qvel: np.ndarray) -> None:
-        """The reference of steps ``step`` on replaced, in place (the key replans read it)."""
-        if step >= len(self.base):
-            return
-        self.base[step:] = base_ctrl[step:]
-        new = reference_readings(self.p.model, ref_qpos[step:], ref_qvel[step:])
-        self.ref.qpos[step:], self.ref.qvel[step:] = new.qpos, new.qvel
-        self.ref.sensors[step:] = new.sensors
 
     def close(self) -> None:
         if self.pool is not None:

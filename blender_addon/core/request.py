@@ -119,7 +119,6 @@ class Plan:
     pushes: list[Push]
     warnings: list[str] = field(default_factory=list)
     policy_summary: str = ""
-    reference_model: object = None  # the kinematic model that made ``reference``
 
 
 def load_controller(controller: str, policy_file: str | None = None,
@@ -197,7 +196,7 @@ def prepare(request: InbetweenRequest) -> Plan:
                                                  request.guide)
     kind = request.reference or ref.preferred_reference(controller)
     warnings: list[str] = []
-    reference = model = None
+    reference = None
     if kind == "kinematic":
         model = load_kinematic_model(request.kinematic_model_file)
         spacing = key_spacing(request.frames(), request.fps(), tuple(model.spec.key_interval_s),
@@ -212,7 +211,7 @@ def prepare(request: InbetweenRequest) -> Plan:
         warnings += [spacing.warning()] if spacing.warning() else []
     summary = spec.summary() if spec is not None else controller.name
     return Plan(controller, humanoid, reference, kind, request_pushes(request), warnings,
-                summary, model if reference is not None else None)
+                summary)
 
 
 def run(request: InbetweenRequest) -> Iterator[float | object]:
@@ -225,7 +224,7 @@ def run(request: InbetweenRequest) -> Iterator[float | object]:
     for item in run_inbetween(request.keys, controller=plan.controller, humanoid=plan.humanoid,
                               pushes=plan.pushes, seed=request.seed, out_fps=request.out_fps,
                               assist=float(request.assist), key_frames=frames,
-                              reference=plan.reference, reference_model=plan.reference_model):
+                              reference=plan.reference):
         if isinstance(item, InbetweenResult):
             item.report.extra.update(
                 reference=plan.reference_kind, warnings=plan.warnings, policy=plan.policy_summary,
