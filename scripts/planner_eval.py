@@ -94,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("clips", nargs="+", type=Path)
     p.add_argument("--samples", type=int, default=PlannerConfig().samples)
     p.add_argument("--noise", type=float, default=PlannerConfig().noise_scale)
+    p.add_argument("--knee-noise", type=float, default=None,
+                   help="the knees' sampling noise, rad (default: the planner's)")
     p.add_argument("--key-retries", type=int, default=PlannerConfig().key_retries)
     p.add_argument("--offset-memory", type=float, default=PlannerConfig().offset_memory)
     p.add_argument("--contact-timeconst", type=float, default=PlannerConfig().contact_timeconst_s,
@@ -111,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     config = PlannerConfig(samples=args.samples, noise_scale=args.noise,
                            key_retries=args.key_retries, offset_memory=args.offset_memory,
-                           contact_timeconst_s=args.contact_timeconst)
+                           contact_timeconst_s=args.contact_timeconst,
+                           knee_noise_rad=args.knee_noise)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

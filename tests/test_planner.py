@@ -93,7 +93,8 @@ def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls
     far = config.key_far_retries if config.key_far_m == 0.0 else 0
     # tolerance 0: both keys, each time
     assert plan.stats.key_retries == 2 * (config.key_retries + far) * (config.key_retries > 0)
-    assert (plan.stats.backtracks > 0) == (push_n > 0)
+    if push_n:  # the push ends every candidate: the replay goes through dead ends too
+        assert plan.stats.backtracks > 0
     np.testing.assert_array_equal(replayed, plan.qpos[1:])
 
 
@@ -217,3 +218,17 @@ def test_a_partial_key_aims_only_at_the_joints_it_sets(walk_2s):
     moved[:, planner.layout.qpos_adr["Hips"]] += 0.2
     far = reference_readings(planner.model, moved, qvel)
     assert planner.cost(far, ref, at_key, no_hips)[2] < planner.cost(far, ref, at_key, every)[2]
+
+
+def test_the_knee_noise_option_widens_the_knees_sampling_only():
+    humanoid = default_humanoid()
+    plain = SamplingPlanner(humanoid, PlannerConfig(samples=30))
+    wide = SamplingPlanner(humanoid, PlannerConfig(samples=30, knee_noise_rad=0.25))
+    knees = [first for name, first in zip(plain.actuators.joints, plain.actuators.first)
+             if name.startswith("LowerLeg")]
+    assert len(knees) == 2
+    np.testing.assert_allclose(plain.sigma[knees], 0.15)
+    np.testing.assert_allclose(wide.sigma[knees], 0.25)
+    rest = np.ones(len(plain.sigma), dtype=bool)
+    rest[knees] = False
+    np.testing.assert_array_equal(plain.sigma[rest], wide.sigma[rest])

@@ -68,6 +68,11 @@ class PlannerConfig:
     """Control steps per segment (3 at 30 Hz: 0.1 s)."""
     noise_scale: float = 1.0
     """Multiplies ``NOISE_RAD``."""
+    knee_noise_rad: float | None = None
+    """The knees' sampling noise instead of ``NOISE_RAD``'s 0.15 rad (before ``noise_scale``).
+    0.25 is wide enough to straighten a stance knee at push-off, which the learned reference
+    smooths away: better on validation and ds-1, worse on ds-2's held-out forward walks
+    (docs/training-log.md)."""
     offset_memory: float = 0.0
     """Correlation of a segment's offset with its parent's (0: fresh every segment); higher
     means smaller changes of the PD targets from one segment to the next."""
@@ -189,6 +194,8 @@ class SamplingPlanner:
             s = NOISE_RAD.get(name)
             if s is None:
                 continue
+            if name.startswith("LowerLeg") and self.config.knee_noise_rad is not None:
+                s = (self.config.knee_noise_rad, 0.0, 0.0)
             n = 3 if humanoid.joint_kind[name] == "ball" else 1
             sigma[first:first + n] = s[:n]
         return sigma
