@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--samples", type=int, default=PlannerConfig().samples)
     p.add_argument("--noise", type=float, default=PlannerConfig().noise_scale)
     p.add_argument("--knee-noise", type=float, default=None,
-                   help="the knees' sampling noise, rad (default: the planner's)")
+                   help="the knees' sampling noise, rad (default: the planner's, 0.25)")
     p.add_argument("--key-retries", type=int, default=PlannerConfig().key_retries)
     p.add_argument("--offset-memory", type=float, default=PlannerConfig().offset_memory)
     p.add_argument("--contact-timeconst", type=float, default=PlannerConfig().contact_timeconst_s,

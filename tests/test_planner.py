@@ -220,15 +220,15 @@ def test_a_partial_key_aims_only_at_the_joints_it_sets(walk_2s):
     assert planner.cost(far, ref, at_key, no_hips)[2] < planner.cost(far, ref, at_key, every)[2]
 
 
-def test_the_knee_noise_option_widens_the_knees_sampling_only():
+def test_the_knee_noise_option_sets_the_knees_sampling_only():
     humanoid = default_humanoid()
     plain = SamplingPlanner(humanoid, PlannerConfig(samples=30))
-    wide = SamplingPlanner(humanoid, PlannerConfig(samples=30, knee_noise_rad=0.25))
+    narrow = SamplingPlanner(humanoid, PlannerConfig(samples=30, knee_noise_rad=0.15))
     knees = [first for name, first in zip(plain.actuators.joints, plain.actuators.first)
              if name.startswith("LowerLeg")]
     assert len(knees) == 2
-    np.testing.assert_allclose(plain.sigma[knees], 0.15)
-    np.testing.assert_allclose(wide.sigma[knees], 0.25)
+    np.testing.assert_allclose(plain.sigma[knees], 0.25)
+    np.testing.assert_allclose(narrow.sigma[knees], 0.15)
     rest = np.ones(len(plain.sigma), dtype=bool)
     rest[knees] = False
-    np.testing.assert_array_equal(plain.sigma[rest], wide.sigma[rest])
+    np.testing.assert_array_equal(plain.sigma[rest], narrow.sigma[rest])

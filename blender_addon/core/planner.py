@@ -31,12 +31,13 @@ import numpy as np
 from .planner_cost import CostWeights, Readings, StepCost, planner_xml, reference_readings
 
 # Sampling noise (rad) per actuated joint and axis (x, y, z for balls; hinges use the first):
-# legs and trunk only, arms follow the reference.
+# legs and trunk only, arms follow the reference. The knees' is wide enough to straighten a
+# stance knee at push-off, which the learned reference smooths away (0.15 rad: walks back fell).
 NOISE_RAD: dict[str, tuple[float, float, float]] = {
     "UpperLeg_L": (0.30, 0.35, 0.10), "UpperLeg_R": (0.30, 0.35, 0.10),
     "Foot_L": (0.20, 0.30, 0.10), "Foot_R": (0.20, 0.30, 0.10),
     "Spine": (0.05, 0.05, 0.05), "Chest": (0.05, 0.05, 0.05),
-    "LowerLeg_L": (0.15, 0.0, 0.0), "LowerLeg_R": (0.15, 0.0, 0.0),
+    "LowerLeg_L": (0.25, 0.0, 0.0), "LowerLeg_R": (0.25, 0.0, 0.0),
     "Toes_L": (0.10, 0.0, 0.0), "Toes_R": (0.10, 0.0, 0.0),
 }  # fmt: skip
 DEFAULT_SAMPLES = 400
@@ -69,10 +70,7 @@ class PlannerConfig:
     noise_scale: float = 1.0
     """Multiplies ``NOISE_RAD``."""
     knee_noise_rad: float | None = None
-    """The knees' sampling noise instead of ``NOISE_RAD``'s 0.15 rad (before ``noise_scale``).
-    0.25 is wide enough to straighten a stance knee at push-off, which the learned reference
-    smooths away: better on validation and ds-1, worse on ds-2's held-out forward walks
-    (docs/training-log.md)."""
+    """The knees' sampling noise (rad, before ``noise_scale``) instead of ``NOISE_RAD``'s."""
     offset_memory: float = 0.0
     """Correlation of a segment's offset with its parent's (0: fresh every segment); higher
     means smaller changes of the PD targets from one segment to the next."""
