@@ -97,7 +97,8 @@ class TrainConfig:
     w_clearance: float = 0.0
     """Weight of the L1 loss on each foot joint's highest point over the gap (m) against the
     mocap's: a model unsure of a step's timing averages the swing foot low, and a foot that
-    barely lifts trips the simulated body; 0: none."""
+    barely lifts trips the simulated body; 0: none (2 lifted the feet at more times than the
+    mocap does and doubled the jerk: docs/training-log.md)."""
     seed: int = 0
     """Seed of the window draws and the initial weights."""
     threads: int = 1
