@@ -31,7 +31,7 @@ from blender_addon.core.keyframes import keys_every  # noqa: E402
 from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE  # noqa: E402
 from blender_addon.core.metrics import motion_metrics  # noqa: E402
 from blender_addon.core.motion import without_bind_pose  # noqa: E402
-from blender_addon.core.planner import PlannerConfig  # noqa: E402
+from blender_addon.core.planner import KNEES, NOISE_RAD, PlannerConfig  # noqa: E402
 from blender_addon.core.reference import slerp_reference  # noqa: E402
 from blender_addon.core.request import InbetweenRequest, RandomPushes, run  # noqa: E402
 
@@ -95,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--samples", type=int, default=PlannerConfig().samples)
     p.add_argument("--noise", type=float, default=PlannerConfig().noise_scale)
     p.add_argument("--knee-noise", type=float, default=None,
-                   help="the knees' sampling noise, rad (default: the planner's, 0.25)")
+                   help="the knees' sampling noise, rad (default: the planner's, "
+                        f"{NOISE_RAD[KNEES[0]][0]:g})")
     p.add_argument("--key-retries", type=int, default=PlannerConfig().key_retries)
     p.add_argument("--offset-memory", type=float, default=PlannerConfig().offset_memory)
     p.add_argument("--contact-timeconst", type=float, default=PlannerConfig().contact_timeconst_s,

@@ -225,7 +225,7 @@ def test_the_knee_noise_option_sets_the_knees_sampling_only():
     plain = SamplingPlanner(humanoid, PlannerConfig(samples=30))
     narrow = SamplingPlanner(humanoid, PlannerConfig(samples=30, knee_noise_rad=0.15))
     knees = [first for name, first in zip(plain.actuators.joints, plain.actuators.first)
-             if name.startswith("LowerLeg")]
+             if name in ("LowerLeg_L", "LowerLeg_R")]
     assert len(knees) == 2
     np.testing.assert_allclose(plain.sigma[knees], 0.25)
     np.testing.assert_allclose(narrow.sigma[knees], 0.15)

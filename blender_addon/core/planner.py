@@ -32,7 +32,7 @@ from .planner_cost import CostWeights, Readings, StepCost, planner_xml, referenc
 
 # Sampling noise (rad) per actuated joint and axis (x, y, z for balls; hinges use the first):
 # legs and trunk only, arms follow the reference. The knees' is wide enough to straighten a
-# stance knee at push-off, which the learned reference smooths away (0.15 rad: walks back fell).
+# stance knee at push-off, which the learned reference smooths away.
 NOISE_RAD: dict[str, tuple[float, float, float]] = {
     "UpperLeg_L": (0.30, 0.35, 0.10), "UpperLeg_R": (0.30, 0.35, 0.10),
     "Foot_L": (0.20, 0.30, 0.10), "Foot_R": (0.20, 0.30, 0.10),
@@ -40,6 +40,7 @@ NOISE_RAD: dict[str, tuple[float, float, float]] = {
     "LowerLeg_L": (0.25, 0.0, 0.0), "LowerLeg_R": (0.25, 0.0, 0.0),
     "Toes_L": (0.10, 0.0, 0.0), "Toes_R": (0.10, 0.0, 0.0),
 }  # fmt: skip
+KNEES = ("LowerLeg_L", "LowerLeg_R")
 DEFAULT_SAMPLES = 400
 # Wall time per physics step of a planner bake on 2 cores, rollouts and cost together
 # (``python -m blender_addon bench``: 23 µs here idle, more when shared): the panel's estimate.
@@ -187,13 +188,14 @@ class SamplingPlanner:
         self.threads = max(1, config.threads or os.cpu_count() or 1)
 
     def _noise(self, humanoid) -> np.ndarray:
+        table = dict(NOISE_RAD)
+        if self.config.knee_noise_rad is not None:
+            table.update({k: (self.config.knee_noise_rad, 0.0, 0.0) for k in KNEES})
         sigma = np.zeros(self.actuators.nu)
         for name, first in zip(self.actuators.joints, self.actuators.first):
-            s = NOISE_RAD.get(name)
+            s = table.get(name)
             if s is None:
                 continue
-            if name.startswith("LowerLeg") and self.config.knee_noise_rad is not None:
-                s = (self.config.knee_noise_rad, 0.0, 0.0)
             n = 3 if humanoid.joint_kind[name] == "ball" else 1
             sigma[first:first + n] = s[:n]
         return sigma
