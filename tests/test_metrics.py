@@ -41,3 +41,17 @@ def test_a_sunken_clip_shows_penetration_and_a_lifted_one_floats(bandai_walk, de
     assert motion_metrics(sunk, default_humanoid)["penetration_mm_mean"] > base[
         "penetration_mm_mean"] + 30
     assert motion_metrics(lifted, default_humanoid)["float_share"] > 0.95
+
+
+def test_jerk_per_joint_is_each_joints_third_derivative_and_jerk_their_mean():
+    import numpy as np
+
+    from blender_addon.core.metrics import jerk, jerk_per_joint
+
+    fps = 30.0
+    t = np.arange(20) / fps
+    pos = np.zeros((20, 3, 3))
+    pos[:, 1, 0] = t**3  # constant jerk 6 m/s³ on joint 1 only
+    pos[:, 2, 2] = 0.5 * t**2  # constant acceleration: no jerk
+    np.testing.assert_allclose(jerk_per_joint(pos, fps), [0.0, 6.0, 0.0], atol=1e-6)
+    assert abs(jerk(pos, fps) - 2.0) < 1e-6

@@ -58,12 +58,17 @@ def foot_skate(pos: np.ndarray, fps: float, standing_height_m: np.ndarray) -> di
             "contact_share": float(contact.mean()) if contact.size else 0.0}
 
 
+def jerk_per_joint(pos: np.ndarray, fps: float) -> np.ndarray:
+    """Shape [J]: mean magnitude over time of each joint's third time derivative (m/s³)."""
+    if len(pos) < 4:
+        return np.zeros(pos.shape[1])
+    d3 = np.diff(pos, n=3, axis=0) * fps**3
+    return np.linalg.norm(d3, axis=-1).mean(axis=0)
+
+
 def jerk(pos: np.ndarray, fps: float) -> float:
     """Mean magnitude of the third time derivative of joint positions (m/s³)."""
-    if len(pos) < 4:
-        return 0.0
-    d3 = np.diff(pos, n=3, axis=0) * fps**3
-    return float(np.linalg.norm(d3, axis=-1).mean())
+    return float(jerk_per_joint(pos, fps).mean()) if len(pos) >= 4 else 0.0
 
 
 def sole_heights_m(humanoid: HumanoidModel, clip: Motion) -> np.ndarray:
