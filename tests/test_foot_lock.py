@@ -75,8 +75,11 @@ def test_the_planner_can_follow_the_learned_motion_with_its_stance_feet_held():
     from blender_addon.core.request import InbetweenRequest, prepare
 
     keys = _walk_keys(91)
-    held = prepare(InbetweenRequest(keys, planner_config=PlannerConfig(lock_feet=True))).reference
-    free = prepare(InbetweenRequest(keys)).reference
+    held = prepare(InbetweenRequest(keys)).reference  # the planner's default
+    free = prepare(InbetweenRequest(keys, planner_config=PlannerConfig(lock_feet=False))).reference
+    fast = prepare(InbetweenRequest(keys, planner_config=PlannerConfig(
+        lock_max_speed_m_s=0.1))).reference  # the walk is faster everywhere: nothing held
+    assert np.array_equal(fast.local_quat_wxyz, free.local_quat_wxyz)
     legs = [JOINT_INDEX[f"{n}_{s}"] for n in ("UpperLeg", "LowerLeg", "Foot") for s in "LR"]
     assert not np.array_equal(held.local_quat_wxyz[:, legs], free.local_quat_wxyz[:, legs])
     at_key = np.isin(np.round(held.times_s * 30), np.round(keys.times_s * 30))
@@ -93,3 +96,15 @@ def test_the_kinematic_preview_holds_the_feet_as_the_planners_reference_does():
     expected = lock_feet(free.clip, free.contact, free.contact_joints, fixed)
     assert np.array_equal(held.clip.local_quat_wxyz, expected.local_quat_wxyz)
     assert not np.array_equal(held.clip.local_quat_wxyz, free.clip.local_quat_wxyz)
+
+
+def test_slow_frames_are_where_the_root_is_no_faster_than_the_limit_over_half_a_second():
+    from blender_addon.core.foot_lock import slow_frames
+
+    times = np.arange(120) / 30.0
+    speed = np.where(times < 2.0, 1.0, 3.0)  # a walk that breaks into a run at 2 s
+    root = np.zeros((120, 3))
+    root[1:, 0] = np.cumsum(speed[1:]) / 30.0
+    slow = slow_frames(root, times, 2.0)
+    assert slow[:50].all() and not slow[70:].any()
+    assert slow_frames(root, times, None).all()

@@ -104,18 +104,33 @@ def _reach(skeleton, rot_g: np.ndarray, pos: np.ndarray, local: np.ndarray, side
     local[frames, foot] = quat_mul(quat_conj(quat_mul(thigh_new, knee_q)), rot_g[frames, foot])
 
 
+def slow_frames(root_pos_m: np.ndarray, times_s: np.ndarray, max_speed_m_s: float | None,
+                window_s: float = 0.5) -> np.ndarray:
+    """[T] bool: frames whose root moves no faster than ``max_speed_m_s`` horizontally,
+    averaged over ``window_s`` (all frames when None)."""
+    if max_speed_m_s is None or len(times_s) < 2:
+        return np.ones(len(times_s), dtype=bool)
+    speed = np.linalg.norm(np.gradient(root_pos_m[:, :2], times_s, axis=0), axis=1)
+    n = max(1, int(round(window_s / np.median(np.diff(times_s)))))
+    smooth = np.convolve(np.pad(speed, (n // 2, n - 1 - n // 2), mode="edge"),
+                         np.ones(n) / n, mode="valid")
+    return smooth <= max_speed_m_s
+
+
 def lock_feet(clip, contact: np.ndarray, contact_joints: tuple[str, ...], fixed: np.ndarray,
-              threshold: float = 0.5):
+              threshold: float = 0.5, max_speed_m_s: float | None = None):
     """``clip`` (a ``Motion``) with each foot held still while ``contact`` [T, C] (the
     probability of each of ``contact_joints``, e.g. Foot_L, Toes_L, Foot_R, Toes_R) exceeds
-    ``threshold``; ``fixed`` [T] bool: frames left exactly as they are."""
+    ``threshold``; ``fixed`` [T] bool: frames left exactly as they are; ``max_speed_m_s``:
+    only where the root is no faster than this (None: everywhere)."""
     local = np.array(clip.local_quat_wxyz, dtype=np.float64, copy=True)
     rot_g, pos = forward_kinematics(clip.skeleton, clip.root_pos_m, local)
     fixed = np.asarray(fixed, dtype=bool)
+    slow = slow_frames(np.asarray(clip.root_pos_m), np.asarray(clip.times_s), max_speed_m_s)
     for side in ("L", "R"):
         ankle, toes = JOINT_INDEX[f"Foot_{side}"], JOINT_INDEX[f"Toes_{side}"]
-        heel_down = contact[:, contact_joints.index(f"Foot_{side}")] > threshold
-        ball_down = contact[:, contact_joints.index(f"Toes_{side}")] > threshold
+        heel_down = slow & (contact[:, contact_joints.index(f"Foot_{side}")] > threshold)
+        ball_down = slow & (contact[:, contact_joints.index(f"Toes_{side}")] > threshold)
         d_heel, w_heel = pin_offsets_xy(pos[:, ankle, :2], heel_down, fixed)
         d_ball, w_ball = pin_offsets_xy(pos[:, toes, :2], ball_down, fixed)
         delta = w_heel[:, None] * d_heel + ((1.0 - w_heel) * w_ball)[:, None] * d_ball

@@ -251,11 +251,12 @@ class KinematicModel:
                                                     TAU_INPUT: tau.astype(np.float32)})
         return tuple(np.asarray(o, dtype=np.float64) for o in out)
 
-    def inbetween(self, keys: Motion, out_fps: float = 30.0, lock_feet: bool = False
-                  ) -> KinematicResult:
+    def inbetween(self, keys: Motion, out_fps: float = 30.0, lock_feet: bool = False,
+                  lock_max_speed_m_s: float | None = None) -> KinematicResult:
         """Dense motion at ``out_fps`` from the first key to the last, on the keys' skeleton;
         ``lock_feet``: its stance feet held still over the predicted contacts (``foot_lock``),
-        the keys untouched."""
+        the keys untouched, where the root is no faster than ``lock_max_speed_m_s`` (None:
+        everywhere)."""
         if not (np.isfinite(out_fps) and out_fps > 0):
             raise KinematicModelError(f"output frame rate must be a positive number, got {out_fps}")
         t_start = time.perf_counter()
@@ -291,7 +292,8 @@ class KinematicModel:
         if lock_feet:
             from .foot_lock import lock_feet as lock
 
-            out = lock(out, contact[gap, slot], self.spec.contact_joints, at_key.any(axis=1))
+            out = lock(out, contact[gap, slot], self.spec.contact_joints, at_key.any(axis=1),
+                       max_speed_m_s=lock_max_speed_m_s)
         if not (np.all(np.isfinite(out.root_pos_m)) and np.all(np.isfinite(out.local_quat_wxyz))):
             raise KinematicModelError(f"{self.path.name} produced non-finite poses")
         problem = implausible_motion(out, keys)

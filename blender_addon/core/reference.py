@@ -36,18 +36,21 @@ def kinematic_reference(keys: Motion, model, fps: float = 30.0) -> Motion:
 
 
 def engine_reference(keys: Motion, kind: str, model=None, fps: float = 30.0,
-                     lock_feet: bool = False) -> tuple[Motion | None, str, list[str]]:
+                     lock_feet: bool = False, lock_max_speed_m_s: float | None = None
+                     ) -> tuple[Motion | None, str, list[str]]:
     """(the engine's ``reference``, the kind followed, warnings) for reference ``kind``.
     "slerp": None (the engine's own). "kinematic": the model's motion through the keys, unless
     no body could make it (the model extrapolating on a rig or keys unlike its training data,
     ``implausible_motion``): then the keys' slerp, with the reason, rather than a simulation
     chasing a root metres under the floor. ``lock_feet``: the motion's stance feet held still
-    over the model's predicted contacts (``foot_lock``), the keys untouched."""
+    over the model's predicted contacts (``foot_lock``), the keys untouched, where the root
+    is no faster than ``lock_max_speed_m_s`` (None: everywhere)."""
     if kind == "slerp":
         return None, kind, []
     if kind != "kinematic":
         raise UserError(f"reference must be one of {', '.join(REFERENCES)}, got {kind!r}")
-    result = model.inbetween(keys, out_fps=fps, lock_feet=lock_feet)
+    result = model.inbetween(keys, out_fps=fps, lock_feet=lock_feet,
+                             lock_max_speed_m_s=lock_max_speed_m_s)
     if result.implausible:
         return None, "slerp", [f"learned reference not used: {result.implausible}; followed "
                                "the keys' slerp instead"]

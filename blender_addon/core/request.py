@@ -203,8 +203,11 @@ def prepare(request: InbetweenRequest) -> Plan:
                               "kinematic model")
         if spacing.warning():
             warnings.append(f"learned reference: {spacing.warning()}")
-        lock = bool(getattr(getattr(controller, "config", None), "lock_feet", False))
-        reference, kind, notes = ref.engine_reference(request.keys, kind, model, lock_feet=lock)
+        config = getattr(controller, "config", None)
+        lock = bool(getattr(config, "lock_feet", False))
+        reference, kind, notes = ref.engine_reference(
+            request.keys, kind, model, lock_feet=lock,
+            lock_max_speed_m_s=getattr(config, "lock_max_speed_m_s", None))
         warnings += notes
     if spec is not None and getattr(controller, "observation", None) == "keys":
         spacing = key_spacing(request.frames(), request.fps(), tuple(spec.key_interval_s))
