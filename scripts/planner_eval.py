@@ -1,7 +1,7 @@
 """Measure the sampling planner on whole BVH clips, keys every 1 s, fully physical.
 
     python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
-        [--key-retries N] [--offset-memory RHO] [--free-feet] [--seed N] [--random-pushes SEED]
+        [--key-retries N] [--offset-memory RHO] [--lock-feet] [--seed N] [--random-pushes SEED]
         [--guide [--policy FILE]]
         [--out results.json]
 
@@ -98,10 +98,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="the knees' sampling noise, rad (default: the planner's, "
                         f"{NOISE_RAD[KNEES[0]][0]:g})")
     p.add_argument("--key-retries", type=int, default=PlannerConfig().key_retries)
-    p.add_argument("--free-feet", action="store_true",
-                   help="follow the learned reference's stance feet as learned, not held still")
+    p.add_argument("--lock-feet", action="store_true",
+                   help="follow the learned reference with its stance feet held still")
     p.add_argument("--lock-max-speed", type=float, default=PlannerConfig().lock_max_speed_m_s,
-                   help="root speed, m/s, above which the stance feet are not held")
+                   help="with --lock-feet: root speed, m/s, above which the feet are not held")
     p.add_argument("--offset-memory", type=float, default=PlannerConfig().offset_memory)
     p.add_argument("--contact-timeconst", type=float, default=PlannerConfig().contact_timeconst_s,
                    help="contact time constant of the planner's simulation, s")
@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     config = PlannerConfig(samples=args.samples, noise_scale=args.noise,
                            key_retries=args.key_retries, offset_memory=args.offset_memory,
                            contact_timeconst_s=args.contact_timeconst,
-                           knee_noise_rad=args.knee_noise, lock_feet=not args.free_feet,
+                           knee_noise_rad=args.knee_noise, lock_feet=args.lock_feet,
                            lock_max_speed_m_s=args.lock_max_speed)
     rows = []
     for path in args.clips:

@@ -75,10 +75,10 @@ def test_the_planner_can_follow_the_learned_motion_with_its_stance_feet_held():
     from blender_addon.core.request import InbetweenRequest, prepare
 
     keys = _walk_keys(91)
-    held = prepare(InbetweenRequest(keys)).reference  # the planner's default
-    free = prepare(InbetweenRequest(keys, planner_config=PlannerConfig(lock_feet=False))).reference
+    held = prepare(InbetweenRequest(keys, planner_config=PlannerConfig(lock_feet=True))).reference
+    free = prepare(InbetweenRequest(keys)).reference  # the planner's default
     fast = prepare(InbetweenRequest(keys, planner_config=PlannerConfig(
-        lock_max_speed_m_s=0.1))).reference  # the walk is faster everywhere: nothing held
+        lock_feet=True, lock_max_speed_m_s=0.1))).reference  # the walk is faster: nothing held
     assert np.array_equal(fast.local_quat_wxyz, free.local_quat_wxyz)
     legs = [JOINT_INDEX[f"{n}_{s}"] for n in ("UpperLeg", "LowerLeg", "Foot") for s in "LR"]
     assert not np.array_equal(held.local_quat_wxyz[:, legs], free.local_quat_wxyz[:, legs])

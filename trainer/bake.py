@@ -102,7 +102,7 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
                  "planner": _planner_record(PlannerConfig(samples=budget, lock_feet=lock_feet))}
     before = json.loads(json.dumps(manifest.get("made_with", made_with)))
     # a planner option added after a bake was made is off by default, as the bake was made
-    defaults = _planner_record(PlannerConfig(lock_feet=False))
+    defaults = _planner_record(PlannerConfig())
     for k, v in defaults.items():
         before["planner"].setdefault(k, v)
     for k, v in defaults["weights"].items():

@@ -98,13 +98,14 @@ class PlannerConfig:
     offset_ramp_steps: int = 1
     """Physics steps over which a segment's offset ramps from its parent's (1: a step, as
     SAMCON; a ramp as long as the segment delays the body's answer to the offset, and falls)."""
-    lock_feet: bool = True
+    lock_feet: bool = False
     """Follow the learned reference with its stance feet held still (``foot_lock``), as the
-    kinematic preview shows it, where its root is no faster than ``lock_max_speed_m_s``: a
-    body whose stance foot cannot slide does not keep up with a root over a sliding one."""
+    kinematic preview shows it, where its root is no faster than ``lock_max_speed_m_s``. Off:
+    on held-out clips at two seeds it missed keys by about as much, with more jerk and skate
+    and one more fall (docs/results.md)."""
     lock_max_speed_m_s: float | None = 2.0
-    """Root speed (m/s, averaged over 0.5 s) above which the stance feet are left as learned:
-    on validation runs holding them missed keys by twice as much, on walks it did not."""
+    """Root speed (m/s, averaged over 0.5 s) above which ``lock_feet`` leaves the stance feet
+    as learned: on validation runs holding them missed keys by twice as much, on walks not."""
     smooth_targets: bool = True
     """Interpolate the reference's targets between control steps at every physics step
     (False: hold each control step's target over its substeps, as a stepped controller)."""
