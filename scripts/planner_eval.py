@@ -103,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lock-max-speed", type=float, default=PlannerConfig().lock_max_speed_m_s,
                    help="with --lock-feet: root speed, m/s, above which the feet are not held")
     p.add_argument("--offset-memory", type=float, default=PlannerConfig().offset_memory)
+    p.add_argument("--segment-steps", type=int, default=PlannerConfig().segment_steps,
+                   help="control steps per planned segment (30 Hz)")
     p.add_argument("--contact-timeconst", type=float, default=PlannerConfig().contact_timeconst_s,
                    help="contact time constant of the planner's simulation, s")
     p.add_argument("--seed", type=int, default=0)
@@ -120,7 +122,8 @@ def main(argv: list[str] | None = None) -> int:
                            key_retries=args.key_retries, offset_memory=args.offset_memory,
                            contact_timeconst_s=args.contact_timeconst,
                            knee_noise_rad=args.knee_noise, lock_feet=args.lock_feet,
-                           lock_max_speed_m_s=args.lock_max_speed)
+                           lock_max_speed_m_s=args.lock_max_speed,
+                           segment_steps=args.segment_steps)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,
