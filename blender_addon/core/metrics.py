@@ -68,7 +68,7 @@ def jerk_per_joint(pos: np.ndarray, fps: float) -> np.ndarray:
 
 def jerk(pos: np.ndarray, fps: float) -> float:
     """Mean magnitude of the third time derivative of joint positions (m/s³)."""
-    return float(jerk_per_joint(pos, fps).mean()) if len(pos) >= 4 else 0.0
+    return float(jerk_per_joint(pos, fps).mean())
 
 
 def sole_heights_m(humanoid: HumanoidModel, clip: Motion) -> np.ndarray:
