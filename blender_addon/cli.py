@@ -60,6 +60,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
     bench.add_argument("--planner-seconds", type=float, default=10.0,
                        help="seconds of the demo clip the planner bakes (10)")
+    bench.add_argument("--planner-budgets", type=int, nargs="+", default=None, metavar="SAMPLES",
+                       help="also time the planner at these samples per segment, after the "
+                            "default, in the same sitting")
     return p
 
 
@@ -197,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "bench":
             from .core.bench import run_bench
 
-            figures = run_bench(seconds=args.seconds, planner_s=args.planner_seconds)
+            figures = run_bench(seconds=args.seconds, planner_s=args.planner_seconds,
+                                planner_budgets=(None, *(args.planner_budgets or ())))
             print(json.dumps(figures, indent=1) if args.json else
                   "\n".join(f"{k}: {v}" for k, v in figures.items()))
             return 0

@@ -100,7 +100,8 @@ def test_mujoco_leaves_no_log_in_the_working_folder(clip_2s, tmp_path):
 
 
 def test_bench_reports_the_planner_beside_the_raw_rollout_rate(capsys):
-    assert main(["bench", "--json", "--seconds", "0.3", "--planner-seconds", "2"]) == 0
+    assert main(["bench", "--json", "--seconds", "0.3", "--planner-seconds", "2",
+                 "--planner-budgets", "20"]) == 0
     figures = json.loads(capsys.readouterr().out)
     samples = figures["planner_samples_per_segment"]
     assert figures["planner_physics_steps_per_motion_s"] >= samples * 240
@@ -112,3 +113,6 @@ def test_bench_reports_the_planner_beside_the_raw_rollout_rate(capsys):
     assert figures["planner_motion_s"] == 2.0
     assert figures["seconds_to_parse_demo_bvh"] > 0
     assert figures["seconds_to_inbetween_10s_clip_kinematic"] > 0
+    # A second budget in the same sitting carries its samples in its figures' names.
+    assert figures["planner_samples_per_segment_20samples"] == 20
+    assert 20 * 240 <= figures["planner_physics_steps_per_motion_s_20samples"] < samples * 240

@@ -132,15 +132,27 @@ def rollout_us_per_step(samples: int, threads: int, trials: int = 3) -> float:
     return best / (samples * nstep) * 1e6
 
 
-def planner_figures(motion_s: float = 10.0) -> dict:
-    """The planner at its default budget on the first ``motion_s`` of the demo clip (keys every
-    1 s, the learned reference): physics steps and wall seconds per second of motion, and its
-    rate as a share of the raw rollout rate of the same shape."""
+def planner_figures(motion_s: float = 10.0, budgets: tuple[int | None, ...] = (None,)) -> dict:
+    """The planner on the first ``motion_s`` of the demo clip (keys every 1 s, the learned
+    reference) at each of ``budgets`` (samples per segment; None: the default): physics steps
+    and wall seconds per second of motion, and its rate as a share of the raw rollout rate of
+    the same shape. Several budgets are measured in one sitting so that they compare (this
+    machine's speed drifts between sittings); figures of a budget other than the first carry
+    its samples in their names."""
+    out: dict = {}
+    for i, budget in enumerate(budgets):
+        figures = _planner_figures_once(motion_s, budget)
+        suffix = "" if i == 0 else f"_{figures['planner_samples_per_segment']}samples"
+        out.update({k + suffix: v for k, v in figures.items()})
+    return out
+
+
+def _planner_figures_once(motion_s: float, budget: int | None) -> dict:
     from .request import InbetweenRequest, run
 
     keys = _demo_keys(motion_s)
     t0 = time.perf_counter()
-    *_, result = run(InbetweenRequest(keys))
+    *_, result = run(InbetweenRequest(keys, budget=budget))
     wall = time.perf_counter() - t0
     stats = result.report.to_dict()["planner"]
     raw = rollout_us_per_step(stats["samples_per_segment"], 2)
@@ -158,7 +170,8 @@ def planner_figures(motion_s: float = 10.0) -> dict:
             "planner_key_retries": stats["key_retries"], "planner_motion_s": keys.duration_s}
 
 
-def run_bench(seconds: float = 2.0, planner_s: float = 10.0) -> dict:
+def run_bench(seconds: float = 2.0, planner_s: float = 10.0,
+              planner_budgets: tuple[int | None, ...] = (None,)) -> dict:
     out: dict = {"physics_hz": default_humanoid().config.physics_hz, "control_hz": 30,
                  "us_per_physics_step": round(physics_step_us(seconds), 2)}
     for n in (1, 64):
@@ -170,5 +183,5 @@ def run_bench(seconds: float = 2.0, planner_s: float = 10.0) -> dict:
     out["seconds_to_inbetween_10s_clip_key_tracker"] = round(inbetween_10s_seconds(), 3)
     out["seconds_to_inbetween_10s_clip_kinematic"] = round(kinematic_inbetween_10s_seconds(), 3)
     out["seconds_to_parse_demo_bvh"] = round(bvh_parse_seconds(), 3)
-    out.update(planner_figures(planner_s))
+    out.update(planner_figures(planner_s, planner_budgets))
     return out
