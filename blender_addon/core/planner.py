@@ -41,14 +41,14 @@ NOISE_RAD: dict[str, tuple[float, float, float]] = {
     "Toes_L": (0.10, 0.0, 0.0), "Toes_R": (0.10, 0.0, 0.0),
 }  # fmt: skip
 KNEES = ("LowerLeg_L", "LowerLeg_R")
-DEFAULT_SAMPLES = 400
+DEFAULT_SAMPLES = 550
 # Wall time per physics step of a planner bake on 2 cores, rollouts and cost together
 # (``python -m blender_addon bench``: 23 µs here idle, more when shared): the panel's estimate.
 SECONDS_PER_STEP_2_CORES = 25e-6
 
 
-# Physics steps spent per step of a plan without retries, replanned keys included: 2.0 on the
-# bundled 10 s walk, 2.6 over the 16 held-out-style clips of the results page.
+# Physics steps spent per step of a plan without retries, replanned keys included (550
+# samples): 1.8 on the bundled 10 s walk, 2.3 over the 16 held-out-style clips of the results page.
 REPLAN_FACTOR = 2.0
 
 
