@@ -16,6 +16,7 @@ import numpy as np
 from blender_addon.core.features import reference_qpos_qvel
 from blender_addon.core.humanoid import FOOT_GEOMS
 from blender_addon.core.kinematics import forward_kinematics
+from blender_addon.core.metrics import jerk
 from blender_addon.core.reward import imitation_reward
 from blender_addon.core.rotations import heading_angle, wrap_angle
 
@@ -68,13 +69,6 @@ def contact_figures(model, layout, root, rot) -> dict:
             "float_mean_mm": float(flo.mean() * 1000),
             "foot_skate_mm_per_frame": skate,
             "foot_contact_share": float(touching.any(axis=1).mean())}
-
-
-def jerk(pos_m: np.ndarray, fps: float = 30.0) -> float:
-    """Mean norm of the third time derivative of joint positions [T, J, 3] (m/s³)."""
-    if len(pos_m) < 4:
-        return 0.0
-    return float(np.linalg.norm(np.diff(pos_m, n=3, axis=0), axis=-1).mean() * fps**3)
 
 
 def clip_metrics(skeleton, model, layout, key_frames: np.ndarray, sim_root, sim_rot, gt_root,

@@ -17,6 +17,7 @@ import numpy as np
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematic_model import KinematicModel
 from blender_addon.core.kinematics import forward_kinematics
+from blender_addon.core.metrics import jerk
 from blender_addon.core.motion import Motion
 from blender_addon.core.rotations import heading_angle, quat_from_yaw, quat_rotate
 
@@ -79,7 +80,7 @@ def evaluate(model_path, val_clips, skeleton, pos_mean: np.ndarray, pos_std: np.
         for m, (_, pos) in fk.items():
             feet[m]["skate"].append(metrics.foot_skate_mm(pos[:, CONTACT_IDX], planted))
             feet[m]["pen"].append(metrics.penetration_mm(pos[:, CONTACT_IDX], planted))
-            feet[m]["jerk"].append(metrics.jerk(pos))
+            feet[m]["jerk"].append(jerk(pos, clip.fps))
             feet[m]["frames"].append(max(len(pos) - 3, 0))
         t_grot, t_pos = fk["truth"]
         for a, b in zip(key_frames[:-1], key_frames[1:]):

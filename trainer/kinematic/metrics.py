@@ -84,11 +84,3 @@ def penetration_mm(feet_pos: np.ndarray, planted_m: np.ndarray) -> dict:
     joint (0 when none is under) and the largest, mm."""
     depth = np.maximum(planted_m - feet_pos[..., 2], 0.0).max(axis=-1) * 1000.0
     return {"penetration_mean_mm": float(depth.mean()), "penetration_max_mm": float(depth.max())}
-
-
-def jerk(pos_m: np.ndarray, fps: float = 30.0) -> float:
-    """Mean norm of the third time derivative of joint positions [T, J, 3] (m/s³), as the
-    physics evaluation's ``trainer.metrics.jerk``."""
-    if len(pos_m) < 4:
-        return 0.0
-    return float(np.linalg.norm(np.diff(pos_m, n=3, axis=0), axis=-1).mean() * fps**3)
