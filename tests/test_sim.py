@@ -108,3 +108,31 @@ def test_non_finite_targets_raise_a_blow_up(default_humanoid):
     ctrl[0, 3] = np.nan
     with pytest.raises(SimulationBlowUp, match="non-finite"):
         sim.step(ctrl)
+
+
+def test_pd_targets_put_each_joints_rotation_in_its_own_actuators(default_humanoid):
+    from blender_addon.core.humanoid import HINGE_AXES
+    from blender_addon.core.rotations import quat_from_axis_angle
+    from blender_addon.core.sim import ActuatorLayout
+    from blender_addon.core.skeleton import JOINT_INDEX, JOINT_NAMES
+
+    layout = ActuatorLayout.of(default_humanoid)
+    rng = np.random.default_rng(3)
+    rot = np.tile([1.0, 0.0, 0.0, 0.0], (2, len(JOINT_NAMES), 1))
+    want = np.zeros((2, layout.nu))
+    for name, a in zip(layout.joints, layout.first):
+        k = JOINT_INDEX[name]
+        if name in HINGE_AXES:
+            axis = np.asarray(HINGE_AXES[name], dtype=float)
+            angle = rng.uniform(-1.5, 1.5, 2)
+            rot[:, k] = quat_from_axis_angle(axis[None] / np.linalg.norm(axis) * angle[:, None])
+            want[:, a] = angle
+        else:
+            vec = rng.uniform(-0.8, 0.8, (2, 3))
+            rot[:, k] = quat_from_axis_angle(vec)
+            want[:, a:a + 3] = vec
+    got = layout.ctrl_from_pose(rot)
+    assert np.allclose(got, want, atol=1e-9)
+    # Frames stacked in any batch shape give each frame's own targets.
+    assert np.array_equal(layout.ctrl_from_pose(rot[None])[0], got)
+    assert np.array_equal(layout.ctrl_from_pose(rot[1]), got[1])

@@ -16,6 +16,7 @@ import logging
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -102,16 +103,23 @@ class ActuatorLayout:
                 i += 3 if kind == "ball" else 1
         return ActuatorLayout(tuple(names), tuple(first), i)
 
+    @cached_property
+    def _balls(self) -> tuple[list[int], list[int]]:
+        """The ball joints' indices in the pose and their actuators' columns, in order."""
+        pairs = [(JOINT_INDEX[n], a) for n, a in zip(self.joints, self.first)
+                 if n not in HINGE_AXES]
+        return [k for k, _ in pairs], [a + i for _, a in pairs for i in range(3)]
+
     def ctrl_from_pose(self, local_quat_wxyz: np.ndarray) -> np.ndarray:
-        """PD targets [..., nu] from canonical local rotations [..., J, 4]."""
+        """PD targets [..., nu] from canonical local rotations [..., J, 4]; every ball joint in
+        one call (per joint, this was a tenth of a training step)."""
         q = quat_normalize(local_quat_wxyz)
         out = np.zeros(q.shape[:-2] + (self.nu,))
+        joints, columns = self._balls
+        out[..., columns] = axis_angle_from_quat(q[..., joints, :]).reshape(q.shape[:-2] + (-1,))
         for name, a in zip(self.joints, self.first):
-            k = JOINT_INDEX[name]
             if name in HINGE_AXES:
-                out[..., a] = hinge_angle(q[..., k, :], HINGE_AXES[name])
-            else:
-                out[..., a:a + 3] = axis_angle_from_quat(q[..., k, :])
+                out[..., a] = hinge_angle(q[..., JOINT_INDEX[name], :], HINGE_AXES[name])
         return out
 
 
