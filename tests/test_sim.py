@@ -6,9 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from blender_addon.core.humanoid import build_humanoid
+from blender_addon.core.humanoid import HINGE_AXES, build_humanoid
 from blender_addon.core.kinematics import pose_to_qpos, standing_pose
-from blender_addon.core.sim import BatchSim, Push, SimulationBlowUp, random_pushes
+from blender_addon.core.rotations import quat_from_axis_angle
+from blender_addon.core.sim import ActuatorLayout, BatchSim, Push, SimulationBlowUp, random_pushes
+from blender_addon.core.skeleton import JOINT_INDEX, JOINT_NAMES
 
 
 def _standing_sim(humanoid, n=1, threads=1, lift_m=0.0):
@@ -111,11 +113,6 @@ def test_non_finite_targets_raise_a_blow_up(default_humanoid):
 
 
 def test_pd_targets_put_each_joints_rotation_in_its_own_actuators(default_humanoid):
-    from blender_addon.core.humanoid import HINGE_AXES
-    from blender_addon.core.rotations import quat_from_axis_angle
-    from blender_addon.core.sim import ActuatorLayout
-    from blender_addon.core.skeleton import JOINT_INDEX, JOINT_NAMES
-
     layout = ActuatorLayout.of(default_humanoid)
     rng = np.random.default_rng(3)
     rot = np.tile([1.0, 0.0, 0.0, 0.0], (2, len(JOINT_NAMES), 1))

@@ -104,15 +104,16 @@ class ActuatorLayout:
         return ActuatorLayout(tuple(names), tuple(first), i)
 
     @cached_property
-    def _balls(self) -> tuple[list[int], list[int]]:
+    def _balls(self) -> tuple[np.ndarray, np.ndarray]:
         """The ball joints' indices in the pose and their actuators' columns, in order."""
         pairs = [(JOINT_INDEX[n], a) for n, a in zip(self.joints, self.first)
                  if n not in HINGE_AXES]
-        return [k for k, _ in pairs], [a + i for _, a in pairs for i in range(3)]
+        return (np.array([k for k, _ in pairs]),
+                np.array([a + i for _, a in pairs for i in range(3)]))
 
     def ctrl_from_pose(self, local_quat_wxyz: np.ndarray) -> np.ndarray:
-        """PD targets [..., nu] from canonical local rotations [..., J, 4]; every ball joint in
-        one call (per joint, this was a tenth of a training step)."""
+        """PD targets [..., nu] from canonical local rotations [..., J, 4]. Every ball joint in
+        one call: the training loop converts 64 characters' poses three times per step."""
         q = quat_normalize(local_quat_wxyz)
         out = np.zeros(q.shape[:-2] + (self.nu,))
         joints, columns = self._balls
