@@ -69,6 +69,7 @@ def run_bench(config: str | None = None, iterations: int = 4, num_envs: int = 0,
     return {
         "num_envs": cfg.env.num_envs, "physics_threads": physics_threads(cfg),
         "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
+        "gomp_spincount": os.environ.get("GOMP_SPINCOUNT", "libgomp's default"),
         "batch_per_iteration": steps // iterations,
         "ppo": f"{cfg.ppo.num_learning_epochs} epochs x {cfg.ppo.num_mini_batches} minibatches",
         "full_loop_steps_per_s": round(full), "collection_steps_per_s": round(steps / collect),

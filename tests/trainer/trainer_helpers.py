@@ -28,8 +28,10 @@ def tiny_config(path: Path, **sections) -> Path:
 
 def run_cli(*args: str, timeout: float = 300, env: dict | None = None
             ) -> subprocess.CompletedProcess:
-    """``python -m trainer ARGS`` in a subprocess from the repository root."""
+    """``python -m trainer ARGS`` in a subprocess from the repository root (``env``: variables
+    to set, None to unset)."""
     full_env = {**os.environ, "PYTHONPATH": str(ROOT), **(env or {})}
+    full_env = {k: v for k, v in full_env.items() if v is not None}
     return subprocess.run([sys.executable, "-m", "trainer", *args], cwd=ROOT, env=full_env,
                           capture_output=True, text=True, timeout=timeout)
 
