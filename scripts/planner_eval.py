@@ -2,6 +2,7 @@
 
     python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
         [--key-retries N] [--offset-memory RHO] [--lock-feet] [--seed N] [--random-pushes SEED]
+        [--refine-samples N [--refine-noise SCALE] [--refine-smooth S]]
         [--guide [--policy FILE]]
         [--out results.json]
 
@@ -107,6 +108,12 @@ def main(argv: list[str] | None = None) -> int:
                    help="control steps per planned segment (30 Hz)")
     p.add_argument("--contact-timeconst", type=float, default=PlannerConfig().contact_timeconst_s,
                    help="contact time constant of the planner's simulation, s")
+    p.add_argument("--refine-samples", type=int, default=PlannerConfig().refine_samples,
+                   help="samples per segment of a second, smoother pass (0: none)")
+    p.add_argument("--refine-noise", type=float, default=PlannerConfig().refine_noise_scale)
+    p.add_argument("--refine-smooth", type=float, default=PlannerConfig().refine_smooth_s,
+                   help="seconds (Gaussian sigma) over which the first plan's offsets are "
+                   "low-passed")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
     p.add_argument("--random-pushes", type=int, default=None, metavar="SEED")
@@ -123,7 +130,10 @@ def main(argv: list[str] | None = None) -> int:
                            contact_timeconst_s=args.contact_timeconst,
                            knee_noise_rad=args.knee_noise, lock_feet=args.lock_feet,
                            lock_max_speed_m_s=args.lock_max_speed,
-                           segment_steps=args.segment_steps)
+                           segment_steps=args.segment_steps,
+                           refine_samples=args.refine_samples,
+                           refine_noise_scale=args.refine_noise,
+                           refine_smooth_s=args.refine_smooth)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

@@ -40,11 +40,23 @@ def test_the_planner_is_the_default_and_reports_its_search(clip_2s, tmp_path, ca
     assert "planner (sampling, physical) (kinematic reference)" in capsys.readouterr().out
 
 
+def test_refine_plans_twice_and_reports_the_second_pass(clip_2s, tmp_path, capsys):
+    out, report = tmp_path / "o.bvh", tmp_path / "r.json"
+    assert main(["inbetween", str(clip_2s), "--out", str(out), "--report", str(report),
+                 "--budget", "20", "--refine"]) == 0
+    planner = json.loads(report.read_text())["planner"]
+    assert planner["samples_per_segment"] == 20 and planner["refine_samples_per_segment"] == 20
+    assert planner["physics_steps"] >= 2 * 20 * 20 * 24  # both passes
+    assert isinstance(planner["refined"], bool) and read_bvh(out).num_frames == 61
+
+
 @pytest.mark.parametrize("extra, needle", [
     (["--assist", "0.5"], "the planner is fully physical"),
     (["--budget", "3"], "at least 20"),
     (["--controller", "tracker", "--budget", "50"], "applies to the planner only"),
     (["--controller", "policy", "--policy", "none"], "contradicts"),
+    (["--controller", "tracker", "--refine"], "(refine) applies to the planner only"),
+    (["--mode", "kinematic", "--refine"], "--refine only apply to --mode physics"),
 ])
 def test_options_the_planner_cannot_take_exit_2_and_write_nothing(clip_2s, tmp_path, capsys,
                                                                   extra, needle):

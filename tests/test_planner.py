@@ -61,6 +61,8 @@ def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threa
                    key_far_retries=2), 0.0),
     (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0), 900.0),  # and dead ends
     (PlannerConfig(samples=30, key_retries=0, contact_timeconst_s=0.0085), 0.0),
+    (PlannerConfig(samples=30, key_retries=0, refine_samples=30), 0.0),  # a second pass
+    (PlannerConfig(samples=30, key_retries=0, refine_samples=30), 900.0),
 ])
 def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s, config,
                                                                                push_n):
@@ -96,6 +98,32 @@ def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls
     if push_n:  # the push ends every candidate: the replay goes through dead ends too
         assert plan.stats.backtracks > 0
     np.testing.assert_array_equal(replayed, plan.qpos[1:])
+
+
+def test_a_second_pass_smooths_the_motion_and_is_dropped_when_it_costs_more(walk_2s):
+    keys, reference = walk_2s
+
+    def plan(**kwargs):
+        planner = SamplingPlanner(default_humanoid(), PlannerConfig(samples=30, key_retries=0,
+                                                                    **kwargs))
+        progress = []
+        res = inbetween(keys, controller=planner, humanoid=default_humanoid(),
+                        reference=reference, progress=progress.append)
+        return res, res.report.to_dict()["planner"], progress
+
+    def roughness(res):  # the rotations' third difference: jerk's proxy
+        return np.abs(np.diff(res.sim_clip.local_quat_wxyz, n=3, axis=0)).mean()
+
+    one, one_stats, _ = plan()
+    two, two_stats, progress = plan(refine_samples=60)
+    assert two_stats["refined"] and not two.report.fell
+    assert roughness(two) < 0.8 * roughness(one)
+    assert two_stats["physics_steps"] > 2 * one_stats["physics_steps"]  # both passes counted
+    assert progress == sorted(progress) and progress[-1] == 1.0
+    # at this budget the second pass falls (its dead ends cost far more): the first plan stays
+    kept, kept_stats, _ = plan(refine_samples=30)
+    assert not kept_stats["refined"] and kept_stats["physics_steps"] > one_stats["physics_steps"]
+    np.testing.assert_array_equal(kept.sim_clip.local_quat_wxyz, one.sim_clip.local_quat_wxyz)
 
 
 def test_stiffer_contacts_let_the_feet_sink_less_into_the_floor(walk_2s):

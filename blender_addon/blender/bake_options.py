@@ -69,6 +69,8 @@ class BakeOptions:
     given with the default controller choose that controller."""
     budget: int | None = None
     """The planner's samples per 0.1 s segment; None: its default."""
+    refine: bool = False
+    """The planner's second, smoothing pass (``InbetweenRequest.refine``)."""
     seed: int = 0
     """Engine seed (added to the random-push seed)."""
     pushes: tuple[PushSpec, ...] = ()
@@ -170,7 +172,7 @@ def physics_request(options: BakeOptions, keys, key_frames: np.ndarray, fps: flo
     return InbetweenRequest(
         keys, controller=controller, policy_file=policy, reference=options.reference,
         kinematic_model_file=kinematic, assist=float(options.assist), pushes=pushes,
-        random_pushes=random, seed=options.seed, budget=options.budget,
+        random_pushes=random, seed=options.seed, budget=options.budget, refine=options.refine,
         out_fps=float(CONTROL_HZ), key_frames=tuple(float(f) for f in key_frames),
         frame_rate=fps)
 

@@ -198,8 +198,10 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
             from ..core.planner import estimated_seconds
 
             layout.prop(settings, "budget")
-            layout.label(text=f"about {estimated_seconds(settings.budget, 10.0):.0f} s per 10 s "
-                              "of motion (2 cores)", icon="TIME")
+            layout.prop(settings, "use_refine")
+            passes = 2 if settings.use_refine else 1
+            layout.label(text=f"about {estimated_seconds(settings.budget, 10.0, passes):.0f} s "
+                              "per 10 s of motion (2 cores)", icon="TIME")
         row = layout.row(align=True)
         row.label(text=settings.policy_summary or "not checked yet")
         row.operator("physics_inbetween.check_policy", text="", icon="CHECKMARK")

@@ -98,6 +98,10 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
         name="Samples", default=DEFAULT_SAMPLES, min=MIN_BUDGET, soft_max=4000,
         description="The planner's candidates per 0.1 s of motion: more is slower and more "
                     "robust")
+    use_refine: BoolProperty(
+        name="Smoothing pass", default=False,
+        description="Plan a second time around the first plan with smoother PD targets: about "
+                    "twice the bake time, smoother motion, keys as close or closer")
     policy_path: StringProperty(name="Policy file", subtype="FILE_PATH")
     policy_summary: StringProperty(name="Policy summary", default="")
     policy_key_interval: FloatVectorProperty(
@@ -182,6 +186,7 @@ def bake_options(settings) -> BakeOptions:
     controller, policy = controller_choice(settings)
     return BakeOptions(controller=controller, policy=policy, seed=settings.seed, pushes=pushes,
                        budget=settings.budget if controller == "planner" else None,
+                       refine=settings.use_refine and controller == "planner",
                        random_pushes=random, frame_range=frame_range,
                        in_place=settings.use_in_place, bones=mapping_dict(settings),
                        onto=ONTO_DEFORM if settings.onto == "DEFORM" else ONTO_CONTROLS,

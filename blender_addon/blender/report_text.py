@@ -97,7 +97,12 @@ def reference_line(summary: dict) -> str:
 
 def planner_line(summary: dict) -> str:
     p = summary["planner"]
-    return (f"planner: {p['samples_per_segment']} samples, {p['kept_states']} kept per 0.1 s; "
+    second = ""
+    if p.get("refine_samples_per_segment"):
+        second = (f", a second pass of {p['refine_samples_per_segment']} "
+                  f"({'kept' if p.get('refined') else 'not kept: it cost more'})")
+    return (f"planner: {p['samples_per_segment']} samples, {p['kept_states']} kept per 0.1 s"
+            f"{second}; "
             f"{p['backtracks']} backtracks, {p.get('key_retries', 0)} keys replanned; "
             f"{p['physics_steps'] / 1e6:.2f} M physics steps")
 

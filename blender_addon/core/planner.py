@@ -52,10 +52,11 @@ SECONDS_PER_STEP_2_CORES = 25e-6
 REPLAN_FACTOR = 2.0
 
 
-def estimated_seconds(samples: int, motion_s: float, physics_hz: int = 240) -> float:
+def estimated_seconds(samples: int, motion_s: float, passes: int = 1,
+                      physics_hz: int = 240) -> float:
     """A planner bake's expected wall time on 2 cores with typical key replanning and no dead
-    ends (each adds ~1 s of motion at 2-8× the samples)."""
-    return samples * physics_hz * motion_s * SECONDS_PER_STEP_2_CORES * REPLAN_FACTOR
+    ends (each adds ~1 s of motion at 2-8× the samples); ``passes`` 2: with the second pass."""
+    return passes * samples * physics_hz * motion_s * SECONDS_PER_STEP_2_CORES * REPLAN_FACTOR
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,12 @@ class PlannerConfig:
     """Time constant of every contact in the planner's simulation (MuJoCo's ``solref``; the
     humanoid's own: 0.015 s), None: the humanoid's. Stiffer contacts let the feet sink less
     into the floor; MuJoCo takes nothing under two physics steps (0.0083 s at 240 Hz)."""
+    refine_samples: int = 0
+    """Samples per segment of a second pass (0: none) around the first plan's offsets,
+    low-passed over ``refine_smooth_s`` (a Gaussian's σ), with the noise ×
+    ``refine_noise_scale``; its plan is kept unless it costs more than the first."""
+    refine_smooth_s: float = 0.05
+    refine_noise_scale: float = 0.5
     threads: int | None = None
     """Rollout threads; None: every core."""
     weights: CostWeights = field(default_factory=CostWeights)
@@ -130,6 +137,7 @@ class PlanStats:
     dead_ends_s: list[float] = field(default_factory=list)
     segments: int = 0
     key_retries: int = 0
+    refined: bool = False  # the second pass's plan was kept
 
 
 @dataclass
@@ -235,49 +243,80 @@ class SamplingPlanner:
         if key_joints is not None:
             joints = np.ones((steps, np.shape(key_joints)[1]), dtype=bool)
             joints[np.asarray(key_steps, dtype=int)] = key_joints
-        runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc, joints, guide)
-        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5A3C]))
-        seg = self.config.segment_steps
-        bounds = list(range(0, steps, seg)) + [steps]
         start = self.start_state(qpos0, qvel0)
+        ncontrol = self.actuators.nu + (xfrc.shape[1] if xfrc is not None else 0)
         root = _Beam(start[None], np.zeros((1, self.actuators.nu)), np.zeros(1, int),
                      np.zeros(1), qpos0[None, None], qvel0[None, None],
-                     np.zeros((1, 1), bool), np.zeros((1, 0, runner.ncontrol)))
-        beams: list[_Beam] = [root]
+                     np.zeros((1, 1), bool), np.zeros((1, 0, ncontrol)))
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5A3C]))
         stats = PlanStats()
-        retries: dict[int, int] = {}
-        keys = _KeyRetries(self.config, key_steps, seg, runner.ref.qpos, self.layout)
+        c = self.config
+        share = c.samples / (c.samples + c.refine_samples)
+        runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc, joints, guide)
         try:
-            k = 0
-            while k < len(bounds) - 1:
-                grow = self.config.backtrack_growth ** min(retries.get(k, 0), 3)
-                beam = runner.segment(beams[k], bounds[k], bounds[k + 1],
-                                      int(self.config.samples * grow), rng, stats)
-                if np.all(beam.fallen.any(axis=1)) and stats.backtracks < \
-                        self.config.max_backtracks:
-                    back = max(0, k - int(round(self.config.backtrack_s * 30 / seg)))
-                    retries[back] = retries.get(back, 0) + 1
-                    stats.backtracks += 1
-                    stats.dead_ends_s.append(round(bounds[k + 1] / 30, 2))
-                    del beams[back + 1:]
-                    keys.forget_after(back)
-                    k = back
-                    continue
-                beams.append(beam)
-                k = keys.after_segment(k, beams, stats)
-                yield bounds[k] / steps
+            beams = yield from self._chain(runner, root, c.samples, rng, stats, key_steps, share)
         finally:
             runner.close()
-        stats.segments = len(bounds) - 1
-        yield _trace(beams, runner.ncontrol, stats)
+        result = _trace(beams, ncontrol, stats)
+        if c.refine_samples > 0:
+            # Around the first plan's offsets, low-passed, with smaller noise: the first plan
+            # found where to go; the second keeps most of it with smoother PD targets.
+            offsets = _per_control_step(result.ctrl[:, :self.actuators.nu]
+                                        - runner._base(0, steps), self.substeps)
+            smooth = _gaussian_smooth(offsets, c.refine_smooth_s * 30)
+            runner = _Runner(self, rollout, base_ctrl + smooth, ref, at_key, xfrc, joints,
+                             None, sigma=self.sigma * c.refine_noise_scale)
+            try:
+                again = yield from self._chain(runner, root, c.refine_samples, rng, stats,
+                                               key_steps, 1.0 - share, share)
+            finally:
+                runner.close()
+            refined = _trace(again, ncontrol, stats)
+            # kept unless it costs more (a fall costs more than any miss)
+            if refined.segment_cost.sum() <= result.segment_cost.sum():
+                result, beams, stats.refined = refined, again, True
+        stats.segments = len(beams) - 1
+        yield result
+
+    def _chain(self, runner, root, samples: int, rng, stats: PlanStats, key_steps,
+               share: float = 1.0, done: float = 0.0) -> Iterator[float]:
+        """One pass over the clip from ``root``: yields progress (scaled to ``share`` after
+        ``done``), returns the beams of the committed segments."""
+        seg = self.config.segment_steps
+        steps = len(runner.base)
+        bounds = list(range(0, steps, seg)) + [steps]
+        beams: list[_Beam] = [root]
+        retries: dict[int, int] = {}
+        keys = _KeyRetries(self.config, key_steps, seg, runner.ref.qpos, self.layout)
+        k, backtracks = 0, stats.backtracks
+        while k < len(bounds) - 1:
+            grow = self.config.backtrack_growth ** min(retries.get(k, 0), 3)
+            beam = runner.segment(beams[k], bounds[k], bounds[k + 1], int(samples * grow), rng,
+                                  stats)
+            if np.all(beam.fallen.any(axis=1)) and stats.backtracks - backtracks < \
+                    self.config.max_backtracks:
+                back = max(0, k - int(round(self.config.backtrack_s * 30 / seg)))
+                retries[back] = retries.get(back, 0) + 1
+                stats.backtracks += 1
+                stats.dead_ends_s.append(round(bounds[k + 1] / 30, 2))
+                del beams[back + 1:]
+                keys.forget_after(back)
+                k = back
+                continue
+            beams.append(beam)
+            k = keys.after_segment(k, beams, stats)
+            yield done + share * bounds[k] / steps
+        return beams
 
 
 class _Runner:
     """One segment's candidates: controls, one rollout call, costs, selection."""
 
     def __init__(self, planner: SamplingPlanner, rollout, base_ctrl, ref: Readings,
-                 at_key: np.ndarray, xfrc, key_joints: np.ndarray | None, guide=None):
+                 at_key: np.ndarray, xfrc, key_joints: np.ndarray | None, guide=None,
+                 sigma: np.ndarray | None = None):
         self.p, self.base, self.ref, self.at_key, self.xfrc = planner, base_ctrl, ref, at_key, xfrc
+        self.sigma = planner.sigma if sigma is None else sigma
         self.guide = guide
         self.key_joints = key_joints
         self.nu = planner.actuators.nu
@@ -362,7 +401,7 @@ class _Runner:
         n = len(parent)
         rho = p.config.offset_memory
         old = beam.offset[parent]
-        fresh = rng.standard_normal((n, self.nu)) * p.sigma
+        fresh = rng.standard_normal((n, self.nu)) * self.sigma
         fresh[::per] = 0.0  # the first candidate of each state decays towards the reference
         new = rho * old + np.sqrt(1.0 - rho**2) * fresh
         length = s1 - s0
@@ -453,6 +492,22 @@ def _best_of(a: _Beam, b: _Beam, kept: int) -> _Beam:
     keep = np.argsort(cost, kind="stable")[:kept]
     return _Beam(*(np.concatenate([getattr(a, f), getattr(b, f)])[keep]
                    for f in _Beam.__dataclass_fields__))
+
+
+def _per_control_step(x: np.ndarray, substeps: int) -> np.ndarray:
+    """[steps × substeps, n] -> [steps, n]: the mean over each control step's physics steps."""
+    return x.reshape(-1, substeps, x.shape[-1]).mean(axis=1)
+
+
+def _gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+    """``x`` [T, n] low-passed along T by a Gaussian of ``sigma`` samples (edges held)."""
+    if sigma <= 0 or len(x) < 2:
+        return x.copy()
+    r = int(np.ceil(3 * sigma))
+    w = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    w /= w.sum()
+    padded = np.concatenate([np.repeat(x[:1], r, axis=0), x, np.repeat(x[-1:], r, axis=0)])
+    return np.stack([np.convolve(padded[:, j], w, mode="valid") for j in range(x.shape[1])], 1)
 
 
 def _trace(beams: list[_Beam], ncontrol: int, stats: PlanStats) -> PlanResult:

@@ -67,6 +67,10 @@ class InbetweenRequest:
     """Draws the planner's samples; combined with the random pushes' seed."""
     budget: int | None = None
     """The planner's samples per 0.1 s segment; None: ``planner.DEFAULT_SAMPLES``."""
+    refine: bool = False
+    """The planner plans the clip a second time around its first plan's offsets, low-passed,
+    with half the noise (``PlannerConfig.refine_samples`` = its samples): about twice the bake
+    time, smoother motion; the first plan is kept where the second costs more."""
     planner_config: object | None = None
     """A whole ``planner.PlannerConfig`` (measurement scripts, the trainer's bake); None: the
     defaults. ``budget``, when given, sets its samples."""
@@ -88,6 +92,9 @@ class InbetweenRequest:
         if self.budget is not None and (self.controller != "planner" or self.budget < MIN_BUDGET):
             raise UserError(f"a budget (samples per segment, at least {MIN_BUDGET}) applies to "
                              f"the planner only, got {self.budget} for the {self.controller}")
+        if self.refine and self.controller != "planner":
+            raise UserError(f"a second pass (refine) applies to the planner only, not the "
+                            f"{self.controller}")
         if self.reference not in (None, "slerp", "kinematic"):
             raise UserError(f"reference {self.reference!r} is not one of slerp, kinematic")
         if self.planner_config is not None and self.controller != "planner":
@@ -122,10 +129,12 @@ class Plan:
 
 
 def load_controller(controller: str, policy_file: str | None = None,
-                    budget: int | None = None, planner_config=None, guide: bool = False):
+                    budget: int | None = None, planner_config=None, guide: bool = False,
+                    refine: bool = False):
     """(controller, humanoid, PolicySpec or None) for one of ``CONTROLLERS`` (raises
     PolicyError); the panel's policy check calls it too, so it checks what a bake would run.
-    ``guide``: the planner's base is corrected by the policy at ``policy_file``."""
+    ``guide``: the planner's base is corrected by the policy at ``policy_file``; ``refine``:
+    the planner makes a second pass with its samples."""
     from .controllers import KeyTracker
     from .defaults import default_humanoid
 
@@ -139,6 +148,7 @@ def load_controller(controller: str, policy_file: str | None = None,
 
         config = planner_config or PlannerConfig()
         config = config if budget is None else replace(config, samples=int(budget))
+        config = replace(config, refine_samples=config.samples) if refine else config
         guide_policy = load_policy(policy_file, humanoid) if guide else None
         return SamplingPlanner(humanoid, config, guide_policy), humanoid, None
     policy = load_policy(policy_file, humanoid)
@@ -193,7 +203,7 @@ def prepare(request: InbetweenRequest) -> Plan:
     request.check()
     controller, humanoid, spec = load_controller(request.controller, request.policy_file,
                                                  request.budget, request.planner_config,
-                                                 request.guide)
+                                                 request.guide, request.refine)
     kind = request.reference or ref.preferred_reference(controller)
     warnings: list[str] = []
     reference = None

@@ -135,3 +135,20 @@ def test_a_planner_bake_reports_its_search_and_a_cancel_changes_nothing():
     assert res.summary["reference"] == "kinematic"
     texts = draw(panel.PIB_PT_report).texts()
     assert any(t.startswith("planner: 40 samples, 4 kept") for t in texts)
+
+
+def test_the_smoothing_pass_is_a_planner_choice_that_doubles_the_expected_time():
+    obj = bandai_rig(30)
+    s = obj.physics_inbetween
+
+    def expected_s() -> float:
+        line = [t for t in draw(panel.PIB_PT_policy).texts() if t.startswith("about ")]
+        return float(line[0].split()[1])
+
+    assert ("prop", "use_refine", False) in draw(panel.PIB_PT_policy).log
+    one = expected_s()
+    assert not props.bake_options(s).refine
+    s.use_refine = True
+    assert expected_s() == pytest.approx(2 * one, abs=1) and props.bake_options(s).refine
+    s.policy_mode = "TRACKER"  # the other controllers make one pass
+    assert not props.bake_options(s).refine

@@ -142,6 +142,7 @@ def test_batch_kinematic_mode_bakes_prints_and_records_the_model_time(tmp_path, 
     (["--mode", "kinematic", "--assist", "0.5", "--push", "61:Chest:1,0,0:200"],
      "--push, --assist only apply to --mode physics"),
     (["--mode", "kinematic", "--policy", "none"], "--policy only apply to --mode physics"),
+    (["--mode", "kinematic", "--refine"], "--refine only apply to --mode physics"),
     (["--kinematic-model", str(TINY_KINEMATIC)], "--kinematic-model only applies to --mode "
      "kinematic"),
     (["--mode", "kinematic", "--kinematic-model", "nowhere.onnx"], "nowhere.onnx does not "
