@@ -97,6 +97,9 @@ def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls
     assert plan.stats.key_retries == 2 * (config.key_retries + far) * (config.key_retries > 0)
     if push_n:  # the push ends every candidate: the replay goes through dead ends too
         assert plan.stats.backtracks > 0
+    if push_n and config.refine_samples:  # the second pass gave up at its first dead end
+        assert not plan.stats.refined
+        assert len(plan.stats.dead_ends_s) == plan.stats.backtracks + 1
     np.testing.assert_array_equal(replayed, plan.qpos[1:])
 
 

@@ -268,20 +268,24 @@ class SamplingPlanner:
                              None, sigma=self.sigma * c.refine_noise_scale)
             try:
                 again = yield from self._chain(runner, root, c.refine_samples, rng, stats,
-                                               key_steps, 1.0 - share, share)
+                                               key_steps, 1.0 - share, share, give_up=True)
             finally:
                 runner.close()
-            refined = _trace(again, ncontrol, stats)
+            refined = None if again is None else _trace(again, ncontrol, stats)
             # kept unless it costs more (a fall costs more than any miss)
-            if refined.segment_cost.sum() <= result.segment_cost.sum():
+            if refined is not None and refined.segment_cost.sum() <= result.segment_cost.sum():
                 result, beams, stats.refined = refined, again, True
+            yield 1.0
         stats.segments = len(beams) - 1
         yield result
 
     def _chain(self, runner, root, samples: int, rng, stats: PlanStats, key_steps,
-               share: float = 1.0, done: float = 0.0) -> Iterator[float]:
+               share: float = 1.0, done: float = 0.0, give_up: bool = False
+               ) -> Iterator[float]:
         """One pass over the clip from ``root``: yields progress (scaled to ``share`` after
-        ``done``), returns the beams of the committed segments."""
+        ``done``), returns the beams of the committed segments, or None at the first dead end
+        with ``give_up`` (the second pass: its small noise rarely finds a way back, and each
+        retry multiplies the samples)."""
         seg = self.config.segment_steps
         steps = len(runner.base)
         bounds = list(range(0, steps, seg)) + [steps]
@@ -293,6 +297,9 @@ class SamplingPlanner:
             grow = self.config.backtrack_growth ** min(retries.get(k, 0), 3)
             beam = runner.segment(beams[k], bounds[k], bounds[k + 1], int(samples * grow), rng,
                                   stats)
+            if give_up and np.all(beam.fallen.any(axis=1)):
+                stats.dead_ends_s.append(round(bounds[k + 1] / 30, 2))
+                return None
             if np.all(beam.fallen.any(axis=1)) and stats.backtracks - backtracks < \
                     self.config.max_backtracks:
                 back = max(0, k - int(round(self.config.backtrack_s * 30 / seg)))
