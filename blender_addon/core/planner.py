@@ -297,15 +297,14 @@ class SamplingPlanner:
             grow = self.config.backtrack_growth ** min(retries.get(k, 0), 3)
             beam = runner.segment(beams[k], bounds[k], bounds[k + 1], int(samples * grow), rng,
                                   stats)
-            if give_up and np.all(beam.fallen.any(axis=1)):
+            dead_end = bool(np.all(beam.fallen.any(axis=1)))
+            if dead_end and (give_up or stats.backtracks - backtracks < self.config.max_backtracks):
                 stats.dead_ends_s.append(round(bounds[k + 1] / 30, 2))
-                return None
-            if np.all(beam.fallen.any(axis=1)) and stats.backtracks - backtracks < \
-                    self.config.max_backtracks:
+                if give_up:
+                    return None
                 back = max(0, k - int(round(self.config.backtrack_s * 30 / seg)))
                 retries[back] = retries.get(back, 0) + 1
                 stats.backtracks += 1
-                stats.dead_ends_s.append(round(bounds[k + 1] / 30, 2))
                 del beams[back + 1:]
                 keys.forget_after(back)
                 k = back
