@@ -21,9 +21,9 @@ from tensordict import TensorDict
 
 from blender_addon.core.features import Features, features_from_datas
 from blender_addon.core.observation import (
-    build_observation,
+    KeyTable,
     frame_offset,
-    key_pose_features,
+    observation_from_table,
     sim_body_state,
 )
 from blender_addon.core.reward import (
@@ -83,6 +83,15 @@ class InbetweenEnv(VecEnv):
         self.stats = {"episodes": 0, "falls": 0, "low_reward": 0, "time_outs": 0, "blow_ups": 0,
                       "imitation_sum": 0.0, "env_steps": 0, "assisted": 0, "assisted_falls": 0}
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        # what the observations read of the reference alone, once per frame (float32: the
+        # observation's type, so the same values)
+        self.key_table = KeyTable.of(bank.root_pos_m, bank.local_quat_wxyz, np.float32)
+        self.ref_body_state = sim_body_state(bank.features).astype(np.float32)
+        self.ref_yaw = heading_angle(bank.features.body_quat_wxyz[:, 0])
+        # the keys' slerp as PD targets at episode steps k, k + 1, k + 2 ([3, N, nu]) and the
+        # episode (first frame, key interval) and step k each row was made for
+        self._slerp_window = np.zeros((3, n, self.num_actions))
+        self._slerp_made = np.full((3, n), -1)
         self._reset_envs(np.arange(n))
         self.feats = features_from_datas(self.sim.model, self.sim.datas, self.sim.layout,
                                          self.sim.body_ids)
@@ -133,15 +142,13 @@ class InbetweenEnv(VecEnv):
     def _observations(self) -> TensorDict:
         b, f = self.bank, self.feats
         cur, nxt, tta = self._keys()
-        actor = build_observation(f, b.root_pos_m[cur], b.local_quat_wxyz[cur], b.root_pos_m[nxt],
-                                  b.local_quat_wxyz[nxt], tta)
+        actor = observation_from_table(f, self.key_table, cur, nxt, tta)
         g = self.f0 + self.k
-        ref_next = b.features.take(g + 1)
-        ref_yaw = heading_angle(b.features.body_quat_wxyz[g, 0])
         privileged = np.concatenate([
-            key_pose_features(b.root_pos_m[g + 1], b.local_quat_wxyz[g + 1]),
-            sim_body_state(ref_next),
-            frame_offset(b.features.body_pos_m[g, 0], ref_yaw, f.body_pos_m[:, 0], f.facing_yaw),
+            self.key_table.pose[g + 1],
+            self.ref_body_state[g + 1],
+            frame_offset(b.features.body_pos_m[g, 0], self.ref_yaw[g], f.body_pos_m[:, 0],
+                         f.facing_yaw),
         ], axis=-1).astype(np.float32)
         return TensorDict({"policy": torch.from_numpy(actor),
                            "critic": torch.from_numpy(privileged)}, batch_size=[self.num_envs])
@@ -149,12 +156,26 @@ class InbetweenEnv(VecEnv):
     def base_ctrl(self) -> np.ndarray:
         """The keys' slerp at t + 1/30 as PD targets [N, nu] (the engine's residual base), led
         by ``velocity_lead_s`` of its velocity as the engine does."""
-        now = self._slerp_ctrl(self.k + 1)
+        window = self._slerp_targets()
         lead = self.cfg.velocity_lead_s
         if not lead:
-            return now
-        return lead_targets(now, self._slerp_ctrl(self.k), self._slerp_ctrl(self.k + 2),
-                            1.0 / CONTROL_HZ, lead)
+            return window[1].copy()
+        return lead_targets(window[1], window[0], window[2], 1.0 / CONTROL_HZ, lead)
+
+    def _slerp_targets(self) -> np.ndarray:
+        """The keys' slerp as PD targets at episode steps k, k + 1, k + 2 [3, N, nu]: an episode
+        one step on from the last call reuses two of its three."""
+        win, (f0, K, made) = self._slerp_window, self._slerp_made
+        same = (f0 == self.f0) & (K == self.K)
+        on = np.nonzero(same & (made == self.k - 1))[0]
+        if len(on):
+            win[:2, on] = win[1:, on]
+            win[2, on] = self._slerp_ctrl(self.k[on] + 2, on)
+        new = np.nonzero(~same | ((made != self.k) & (made != self.k - 1)))[0]
+        for j in range(3 if len(new) else 0):
+            win[j, new] = self._slerp_ctrl(self.k[new] + j, new)
+        self._slerp_made[:] = self.f0, self.K, self.k
+        return win
 
     def _key_span(self, t: np.ndarray, ids=slice(None)
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -166,9 +187,9 @@ class InbetweenEnv(VecEnv):
         a = np.minimum(self.f0[ids] + t // K * K, last)  # the lead looks one step past the end
         return a, np.minimum(a + K, last), (t % K) / K
 
-    def _slerp_ctrl(self, t: np.ndarray) -> np.ndarray:
-        """The keys' slerp at episode step ``t`` [N] as PD targets [N, nu]."""
-        a, b, w = self._key_span(t)
+    def _slerp_ctrl(self, t: np.ndarray, ids=slice(None)) -> np.ndarray:
+        """The keys' slerp at episode step ``t`` of episodes ``ids`` as PD targets [k, nu]."""
+        a, b, w = self._key_span(t, ids)
         rot = quat_slerp(self.bank.local_quat_wxyz[a], self.bank.local_quat_wxyz[b], w[:, None])
         return self.sim.actuators.ctrl_from_pose(rot)
 

@@ -71,16 +71,18 @@ def features_from_datas(model, datas, layout: QposLayout, body_ids: np.ndarray) 
     """Features of MjData objects whose kinematics are current (after mj_step/mj_forward)."""
     import mujoco
 
-    pos = np.stack([d.xpos[body_ids] for d in datas])
-    quat = np.stack([d.xquat[body_ids] for d in datas])
-    cvel = np.stack([d.cvel[body_ids] for d in datas])  # [ang, lin] at the subtree com of root
-    root_com = np.stack([d.subtree_com[model.body_rootid[body_ids]] for d in datas])
-    ang = cvel[..., :3]
-    lin = cvel[..., 3:] + cross(ang, pos - root_com)
+    # whole arrays per MjData, then one gather for the batch: fewer small numpy calls
+    pos = np.stack([d.xpos for d in datas])[:, body_ids]
+    quat = np.stack([d.xquat for d in datas])[:, body_ids]
+    cvel = np.stack([d.cvel for d in datas])[:, body_ids]  # [ang, lin] at the root's subtree com
     for d in datas:
         mujoco.mj_subtreeVel(model, d)
+    subtree_com = np.stack([d.subtree_com for d in datas])
+    root_com = subtree_com[:, model.body_rootid[body_ids]]
+    ang = cvel[..., :3]
+    lin = cvel[..., 3:] + cross(ang, pos - root_com)
     root = body_ids[0]
-    com = np.stack([d.subtree_com[root] for d in datas])
+    com = subtree_com[:, root]
     com_vel = np.stack([d.subtree_linvel[root] for d in datas])
     qpos = np.stack([d.qpos for d in datas])
     qvel = np.stack([d.qvel for d in datas])

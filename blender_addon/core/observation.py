@@ -9,6 +9,8 @@ No bpy, mujoco or torch here.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .features import Features
@@ -84,23 +86,50 @@ def sim_body_state(sim: Features) -> np.ndarray:
     return np.concatenate([pos, ori, lin, ang], axis=-1).reshape(len(yaw), -1)
 
 
+@dataclass(frozen=True)
+class KeyTable:
+    """The observation's parts of key frames that depend on the keys alone, computed once:
+    roots [F, 3], ``key_pose_features`` [F, KEY_POSE_DIM], facing yaw [F] (rad). Training
+    makes one for every frame of its reference; ``build_observation`` one for its keys."""
+
+    root_pos_m: np.ndarray
+    pose: np.ndarray
+    yaw: np.ndarray
+
+    @staticmethod
+    def of(root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
+           dtype: type = np.float64) -> KeyTable:
+        return KeyTable(root_pos_m, key_pose_features(root_pos_m, local_quat_wxyz).astype(dtype),
+                        heading_angle(local_quat_wxyz[:, 0]))
+
+
 def build_observation(sim: Features, key_cur_root_m: np.ndarray, key_cur_quat: np.ndarray,
                       key_next_root_m: np.ndarray, key_next_quat: np.ndarray,
                       tta_s: np.ndarray) -> np.ndarray:
     """Shape [N, OBS_DIM] float32. Keys: roots [N, 3] and local rotations [N, J, 4]."""
-    cur_yaw = heading_angle(key_cur_quat[:, 0])
-    nxt_yaw = heading_angle(key_next_quat[:, 0])
+    n = len(key_cur_root_m)
+    table = KeyTable.of(np.concatenate([key_cur_root_m, key_next_root_m]),
+                        np.concatenate([key_cur_quat, key_next_quat]))
+    return observation_from_table(sim, table, np.arange(n), np.arange(n, 2 * n), tta_s)
+
+
+def observation_from_table(sim: Features, keys: KeyTable, cur: np.ndarray, nxt: np.ndarray,
+                           tta_s: np.ndarray) -> np.ndarray:
+    """Shape [N, OBS_DIM] float32 with the current and next keys rows ``cur``, ``nxt`` [N] of
+    ``keys``."""
+    cur_root, nxt_root = keys.root_pos_m[cur], keys.root_pos_m[nxt]
+    cur_yaw, nxt_yaw = keys.yaw[cur], keys.yaw[nxt]
     sim_yaw = sim.facing_yaw
     sim_root = sim.body_pos_m[:, 0]
     parts = [
-        key_pose_features(key_cur_root_m, key_cur_quat),
-        key_pose_features(key_next_root_m, key_next_quat),
-        frame_offset(key_cur_root_m, cur_yaw, key_next_root_m, nxt_yaw),
+        keys.pose[cur],
+        keys.pose[nxt],
+        frame_offset(cur_root, cur_yaw, nxt_root, nxt_yaw),
         np.asarray(tta_s)[:, None],
         tta_embedding(tta_s),
         sim_body_state(sim),
-        frame_offset(key_cur_root_m, cur_yaw, sim_root, sim_yaw),
-        frame_offset(key_next_root_m, nxt_yaw, sim_root, sim_yaw),
+        frame_offset(cur_root, cur_yaw, sim_root, sim_yaw),
+        frame_offset(nxt_root, nxt_yaw, sim_root, sim_yaw),
     ]
     obs = np.concatenate(parts, axis=-1).astype(np.float32)
     assert obs.shape[1] == OBS_DIM  # internal invariant of OBS_LAYOUT, not user input

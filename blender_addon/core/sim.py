@@ -299,12 +299,10 @@ class BatchSim:
     def fallen(self, min_hips_m: float, min_head_m: float) -> np.ndarray:
         """Shape [n] bool: a non-foot body touches the floor, or hips/head are too low."""
         hips, head = self.body_id["Hips"], self.body_id["Head"]
-        out = np.zeros(self.n, dtype=bool)
+        z = np.array([(d.xpos[hips, 2], d.xpos[head, 2]) for d in self.datas])
+        out = (z[:, 0] < min_hips_m) | (z[:, 1] < min_head_m)
         for i, d in enumerate(self.datas):
             nc = d.ncon
-            touching = False
-            if nc:
-                g = d.contact.geom[:nc]
-                touching = bool(np.any(self._non_foot_geom[g[:, 0]] | self._non_foot_geom[g[:, 1]]))
-            out[i] = touching or d.xpos[hips, 2] < min_hips_m or d.xpos[head, 2] < min_head_m
+            if nc and not out[i]:
+                out[i] = self._non_foot_geom[d.contact.geom[:nc]].any()
         return out

@@ -15,6 +15,7 @@ from blender_addon.core.motion import Motion
 from blender_addon.core.observation import OBS_DIM, build_observation
 from blender_addon.core.reward import additive_reward, imitation_reward
 from blender_addon.core.rotations import quat_normalize
+from blender_addon.core.sim import lead_targets
 from blender_addon.core.skeleton import JOINT_NAMES
 from trainer.config import load_config
 from trainer.runner import make_env
@@ -93,6 +94,31 @@ def test_env_velocity_lead_matches_the_engines(cfg):
         assert not np.allclose(env.base_ctrl()[i], plain.base_ctrl()[i], atol=1e-3)
     env.close()
     plain.close()
+
+
+def test_the_pd_base_carried_from_step_to_step_is_the_one_made_afresh(cfg):
+    """The env keeps the keys' slerp targets of the last step (two of three are reused): across
+    episode ends and starts, and after its episodes are set by hand, they are the ones made
+    from the keys at that step."""
+    env = make_env(replace(cfg, env=replace(cfg.env, velocity_lead_s=0.1)))
+    rng = np.random.default_rng(3)
+    starts = 0
+
+    def afresh():
+        return lead_targets(env._slerp_ctrl(env.k + 1), env._slerp_ctrl(env.k),
+                            env._slerp_ctrl(env.k + 2), 1.0 / 30.0, 0.1)
+
+    for step in range(90):
+        # the same to rounding (numpy's vector loops round a batch's rows differently from a
+        # part's); a stale target is off by 0.01-1 rad
+        assert np.allclose(env.base_ctrl(), afresh(), rtol=0.0, atol=1e-12), step
+        action = torch.from_numpy(rng.normal(0.0, 0.2, (env.num_envs, env.num_actions)))
+        starts += int(env.step(action.float())[2].sum())
+    assert starts > 0  # episodes ended and others began
+    env.f0[:] = env.f0[::-1].copy()  # other episodes at the same step
+    env.K[:] = env.K[::-1].copy()
+    assert np.allclose(env.base_ctrl(), afresh(), rtol=0.0, atol=1e-12)
+    env.close()
 
 
 def test_velocity_lead_makes_the_zero_residual_pd_track_the_reference_better(cfg):
