@@ -86,6 +86,17 @@ def rsl_rl_config(cfg: TrainConfig) -> dict:
     }
 
 
+def multi_tensor_adam(optimizer: torch.optim.Adam) -> torch.optim.Adam:
+    """The same Adam (parameters, settings, no state yet) in torch's multi-tensor form.
+
+    rsl_rl makes ``torch.optim.Adam`` with torch's defaults, which on the CPU is a loop over
+    the parameter tensors: ~a tenth of the PPO update here. The multi-tensor form does the same
+    arithmetic (bitwise: ``tests/trainer/test_runner_optimizer.py``) in fewer, larger steps."""
+    groups = [{k: v for k, v in g.items() if k not in ("foreach", "fused")}
+              for g in optimizer.param_groups]
+    return torch.optim.Adam(groups, foreach=True)
+
+
 class Trainer(OnPolicyRunner):
     """``Trainer(env, cfg, run_dir)``; ``learn(n)``; ``save(path)``; ``resume(path)``."""
 
@@ -102,6 +113,7 @@ class Trainer(OnPolicyRunner):
             log_dir = str(self.run_dir / "tensorboard")
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints the models
             super().__init__(env, rsl_rl_config(cfg), log_dir=log_dir, device="cpu")
+        self.alg.optimizer = multi_tensor_adam(self.alg.optimizer)
         self.history: list[dict] = []
         if self.run_dir is not None and self.is_main:
             self.run_dir.mkdir(parents=True, exist_ok=True)
