@@ -2,7 +2,7 @@
 
     python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
         [--key-retries N] [--offset-memory RHO] [--lock-feet] [--seed N] [--random-pushes SEED]
-        [--refine-samples N [--refine-noise SCALE] [--refine-smooth S]]
+        [--refine-samples N [--refine-noise SCALE] [--refine-smooth S] [--refine-memory RHO]]
         [--guide [--policy FILE]]
         [--out results.json]
 
@@ -114,6 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--refine-smooth", type=float, default=PlannerConfig().refine_smooth_s,
                    help="seconds (Gaussian sigma) over which the first plan's offsets are "
                    "low-passed")
+    p.add_argument("--refine-memory", type=float, default=PlannerConfig().refine_offset_memory,
+                   help="the second pass's offset memory")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
     p.add_argument("--random-pushes", type=int, default=None, metavar="SEED")
@@ -133,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
                            segment_steps=args.segment_steps,
                            refine_samples=args.refine_samples,
                            refine_noise_scale=args.refine_noise,
-                           refine_smooth_s=args.refine_smooth)
+                           refine_smooth_s=args.refine_smooth,
+                           refine_offset_memory=args.refine_memory)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

@@ -129,6 +129,24 @@ def test_a_second_pass_smooths_the_motion_and_is_dropped_when_it_costs_more(walk
     np.testing.assert_array_equal(kept.sim_clip.local_quat_wxyz, one.sim_clip.local_quat_wxyz)
 
 
+def test_the_second_pass_offset_memory_acts_in_the_second_pass_only(walk_2s):
+    keys, reference = walk_2s
+
+    def plan(**kwargs):
+        planner = SamplingPlanner(default_humanoid(), PlannerConfig(samples=30, key_retries=0,
+                                                                    **kwargs))
+        res = inbetween(keys, controller=planner, humanoid=default_humanoid(),
+                        reference=reference)
+        return res.sim_clip.local_quat_wxyz, res.report.to_dict()["planner"]
+
+    one, _ = plan()
+    np.testing.assert_array_equal(plan(refine_offset_memory=0.5)[0], one)  # no second pass
+    _, fresh = plan(refine_samples=60)
+    _, held = plan(refine_samples=60, refine_offset_memory=0.5)
+    # another second pass (at this budget its plan costs more and the first one stays)
+    assert (held["physics_steps"], held["refined"]) != (fresh["physics_steps"], fresh["refined"])
+
+
 def test_stiffer_contacts_let_the_feet_sink_less_into_the_floor(walk_2s):
     keys, reference = walk_2s
     depth = []

@@ -120,6 +120,9 @@ class PlannerConfig:
     ``refine_noise_scale``; its plan is kept unless it costs more than the first."""
     refine_smooth_s: float = 0.05
     refine_noise_scale: float = 0.5
+    refine_offset_memory: float = 0.0
+    """``offset_memory`` of the second pass: 0.5 lowered jerk further on validation clips and
+    missed keys by a little more (docs/training-log.md)."""
     threads: int | None = None
     """Rollout threads; None: every core."""
     weights: CostWeights = field(default_factory=CostWeights)
@@ -265,7 +268,8 @@ class SamplingPlanner:
                                         - runner._base(0, steps), self.substeps)
             smooth = _gaussian_smooth(offsets, c.refine_smooth_s * 30)
             runner = _Runner(self, rollout, base_ctrl + smooth, ref, at_key, xfrc, joints,
-                             None, sigma=self.sigma * c.refine_noise_scale)
+                             None, sigma=self.sigma * c.refine_noise_scale,
+                             memory=c.refine_offset_memory)
             try:
                 again = yield from self._chain(runner, root, c.refine_samples, rng, stats,
                                                key_steps, 1.0 - share, share, give_up=True)
@@ -320,9 +324,10 @@ class _Runner:
 
     def __init__(self, planner: SamplingPlanner, rollout, base_ctrl, ref: Readings,
                  at_key: np.ndarray, xfrc, key_joints: np.ndarray | None, guide=None,
-                 sigma: np.ndarray | None = None):
+                 sigma: np.ndarray | None = None, memory: float | None = None):
         self.p, self.base, self.ref, self.at_key, self.xfrc = planner, base_ctrl, ref, at_key, xfrc
         self.sigma = planner.sigma if sigma is None else sigma
+        self.memory = planner.config.offset_memory if memory is None else memory
         self.guide = guide
         self.key_joints = key_joints
         self.nu = planner.actuators.nu
@@ -405,7 +410,7 @@ class _Runner:
         per = max(1, samples // n_beam)
         parent = np.repeat(np.arange(n_beam), per)
         n = len(parent)
-        rho = p.config.offset_memory
+        rho = self.memory
         old = beam.offset[parent]
         fresh = rng.standard_normal((n, self.nu)) * self.sigma
         fresh[::per] = 0.0  # the first candidate of each state decays towards the reference
