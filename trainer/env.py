@@ -3,8 +3,9 @@
 Each episode starts from the reference state at a drawn clip and frame (reference state
 initialisation), with keys every K frames from that start (K drawn per episode from the
 configured interval range; K = 1 for the "tracking" baseline, whose keys are the dense
-reference). The actor's observation is the core's ``build_observation`` (group "policy"); the
-critic also sees group "critic", the privileged dense reference. Actions become PD targets
+reference). The actor's observation is the core's ``observation_from_table`` (the builder
+behind ``build_observation``; group "policy"); the critic also sees group "critic", the
+privileged dense reference. Actions become PD targets
 exactly as the engine makes them (residual on the keys' slerp at t + 1/30, or absolute), so a
 policy behaves the same in training and in the add-on. The reward is the core's
 ``imitation_reward`` against the reference at the same instant. Episodes end on a fall, a reward
