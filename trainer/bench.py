@@ -5,6 +5,9 @@ Figures, all in control steps per second over all characters of this process:
 ``collection`` (the same without the update), ``env_only`` (``env.step`` with zero actions, no
 policy), ``physics_only`` (``BatchSim.step`` alone on the same characters, threads and kind of
 states: reference-initialised episodes of 1 s tracking the keys).
+
+``compare_bench`` runs a candidate config and a baseline alternately in one process, so both
+see the same sitting of the machine (its speed drifts by up to a third between sittings).
 """
 
 from __future__ import annotations
@@ -78,3 +81,21 @@ def run_bench(config: str | None = None, iterations: int = 4, num_envs: int = 0,
         "update_share_of_wall_time": round(learn / (collect + learn), 3),
         "steps_per_hour_millions": round(full * 3600 / 1e6, 2),
     }
+
+
+RATES = ("full_loop_steps_per_s", "collection_steps_per_s", "env_only_steps_per_s",
+         "physics_only_steps_per_s", "full_loop_over_physics", "update_share_of_wall_time")
+
+
+def compare_bench(candidate: str | None, baseline: str | None, repeats: int = 2,
+                  iterations: int = 4, num_envs: int = 0) -> dict:
+    """``run_bench`` of ``baseline`` and ``candidate`` alternated ``repeats`` times: every
+    run's figures and, per config, the mean of each rate."""
+    runs: dict[str, list[dict]] = {"baseline": [], "candidate": []}
+    for _ in range(repeats):
+        for name, config in (("baseline", baseline), ("candidate", candidate)):
+            runs[name].append(run_bench(config, iterations, num_envs))
+    mean = {name: {k: round(float(np.mean([r[k] for r in rows])), 3) for k in RATES}
+            for name, rows in runs.items()}
+    configs = {"baseline": baseline or DEFAULT_CONFIG, "candidate": candidate or DEFAULT_CONFIG}
+    return {"configs": configs, "runs": runs, "mean": mean}

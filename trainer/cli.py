@@ -125,6 +125,11 @@ def _parser() -> argparse.ArgumentParser:
                     "and PPO on the bundled clip)")
     be.add_argument("--num-envs", type=int, default=0, help="override env.num_envs")
     be.add_argument("--iterations", type=int, default=4, help="timed PPO iterations")
+    be.add_argument("--against", default=None, metavar="CONFIG",
+                    help="also bench this baseline config, alternated with --config in the same "
+                         "run ('default': default.toml's)")
+    be.add_argument("--repeats", type=int, default=2,
+                    help="with --against: runs of each config, alternated")
     return p
 
 
@@ -282,11 +287,23 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import run_bench
+    from .bench import compare_bench, run_bench
+    from .errors import TrainerInputError
 
-    figures = run_bench(args.config, args.iterations, args.num_envs)
-    print(json.dumps(figures, indent=1) if args.json else
-          "\n".join(f"{k}: {v}" for k, v in figures.items()))
+    if args.against is None:
+        figures = run_bench(args.config, args.iterations, args.num_envs)
+        lines = [f"{k}: {v}" for k, v in figures.items()]
+    else:
+        if args.repeats < 1:
+            raise TrainerInputError(f"--repeats {args.repeats}: give 1 or more")
+        baseline = None if args.against == "default" else args.against
+        figures = compare_bench(args.config, baseline, args.repeats, args.iterations,
+                                args.num_envs)
+        lines = []
+        for name, rates in figures["mean"].items():
+            lines.append(f"{name} ({figures['configs'][name]}), mean of {args.repeats} runs:")
+            lines += [f"  {k}: {v}" for k, v in rates.items()]
+    print(json.dumps(figures, indent=1) if args.json else "\n".join(lines))
     return 0
 
 

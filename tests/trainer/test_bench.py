@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import json
+import re
 
 from trainer_helpers import run_cli
+
+from trainer.cli import CONFIGS
+from trainer.config import load_config
 
 
 def _bench(spincount: str | None) -> dict:
@@ -23,3 +27,29 @@ def test_bench_reports_the_loop_beside_physics_with_the_openmp_spin_it_ran_under
     # the CLI shortens libgomp's spin unless the user chose one
     assert figures["gomp_spincount"] == "10000"
     assert _bench("300000")["gomp_spincount"] == "300000"
+
+
+def test_bench_against_a_baseline_runs_both_configs_alternately_and_means_each(tmp_path):
+    # the candidate differs from default.toml in its PPO epochs only; its data path does not
+    # exist here, so both run on the bundled clip
+    text = (CONFIGS / "default.toml").read_text()
+    epochs = load_config(CONFIGS / "default.toml").ppo.num_learning_epochs
+    candidate = tmp_path / "candidate.toml"
+    candidate.write_text(re.sub(r"num_learning_epochs = \d+",
+                                f"num_learning_epochs = {epochs + 1}", text))
+    out = run_cli("bench", "--json", "--iterations", "1", "--num-envs", "4", "--config",
+                  str(candidate), "--against", "default", "--repeats", "1")
+    assert out.returncode == 0, out.stderr[-2000:]
+    figures = json.loads(out.stdout)
+    assert figures["configs"]["candidate"] == str(candidate)
+    base, cand = figures["runs"]["baseline"], figures["runs"]["candidate"]
+    assert len(base) == len(cand) == 1
+    assert base[0]["ppo"].startswith(f"{epochs} epochs")
+    assert cand[0]["ppo"].startswith(f"{epochs + 1} epochs")
+    for name, rows in figures["runs"].items():
+        assert figures["mean"][name]["full_loop_over_physics"] == rows[0]["full_loop_over_physics"]
+
+
+def test_bench_refuses_zero_repeats_with_one_line():
+    out = run_cli("bench", "--against", "default", "--repeats", "0")
+    assert out.returncode != 0 and "--repeats 0" in out.stderr
