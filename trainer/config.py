@@ -106,7 +106,7 @@ class PolicyConfig:
     """Size of the encoder's output z."""
     decoder_dims: tuple[int, ...] = (512, 256)
     """Hidden layers of the dynamics decoder (input: z and the simulated state)."""
-    critic_dims: tuple[int, ...] = (512, 256)
+    critic_dims: tuple[int, ...] = (256, 256)
     """Hidden layers of the critic MLP (input: actor observation + privileged reference)."""
     activation: str = "elu"
     """Activation of every hidden layer (torch name, lowercase)."""
@@ -125,7 +125,7 @@ class PolicyConfig:
 class PpoConfig:
     num_steps_per_env: int = 32
     """Control steps per environment per iteration (batch = this × num_envs × processes)."""
-    num_learning_epochs: int = 5
+    num_learning_epochs: int = 2
     """Passes over each batch."""
     num_mini_batches: int = 4
     """Mini-batches per pass."""
