@@ -92,7 +92,7 @@ def multi_tensor_adam(optimizer: torch.optim.Adam) -> torch.optim.Adam:
     rsl_rl makes ``torch.optim.Adam`` with torch's defaults, which on the CPU is a loop over
     the parameter tensors. The multi-tensor form does the same arithmetic (bitwise:
     ``tests/trainer/test_runner_optimizer.py``) in fewer, larger operations: 13.6 -> 10.1 ms a
-    step on the default config's 1.2 M parameters (docs/benchmarks.md)."""
+    step on 1.2 M parameters (the 512-256 critic's config; docs/benchmarks.md)."""
     groups = [{k: v for k, v in g.items() if k not in ("foreach", "fused")}
               for g in optimizer.param_groups]
     return torch.optim.Adam(groups, foreach=True)
