@@ -95,3 +95,39 @@ def test_the_fast_cross_product_is_numpys_with_broadcasting():
     a, b = rng.normal(size=(5, 21, 3)), rng.normal(size=(21, 3))
     assert np.allclose(cross(a, b), np.cross(a, b))
     assert np.allclose(cross(a[0, 0], b), np.cross(a[0, 0], b))
+
+
+def test_the_fast_sums_and_yaw_rotations_give_numpys_and_the_general_functions_bits():
+    from blender_addon.core.rotations import (
+        norm_last,
+        quat_from_yaw,
+        quat_rotate,
+        sum_last,
+        yaw_mul,
+        yaw_rotate,
+    )
+
+    rng = np.random.default_rng(11)
+    for shape in [(64, 22, 4), (64, 22, 3), (7, 3), (4,)]:
+        a = rng.normal(size=shape) * rng.choice([1e-6, 1.0, 1e6], size=shape)
+        assert np.array_equal(sum_last(a), np.sum(a, axis=-1))
+        assert np.array_equal(norm_last(a), np.linalg.norm(a, axis=-1))
+    yaw = rng.uniform(-7.0, 7.0, 64)
+    v, q = rng.normal(size=(64, 22, 3)), rng.normal(size=(64, 22, 4))
+    inv = quat_from_yaw(-yaw)[:, None]
+    assert np.array_equal(yaw_rotate(-yaw[:, None], v), quat_rotate(inv, v))
+    assert np.array_equal(yaw_mul(-yaw[:, None], q), quat_mul(inv, q))
+    assert np.array_equal(yaw_rotate(yaw, v[:, 0]), quat_rotate(quat_from_yaw(yaw), v[:, 0]))
+
+
+def test_taken_rows_carry_the_derived_values_and_replaced_rows_recompute_them(bandai_walk,
+                                                                            default_humanoid):
+    f = _ref(bandai_walk, default_humanoid)[0].derive()
+    rows = np.array([3, 17, 17, 39])
+    part = f.take(rows)
+    assert "facing_yaw" in part.__dict__  # handed over, not recomputed
+    assert np.array_equal(part.end_effectors_facing_m, f.end_effectors_facing_m[rows])
+    mixed = part.with_rows(np.array([1]), f.take(np.array([0])))
+    assert "facing_yaw" not in mixed.__dict__
+    assert np.array_equal(mixed.facing_yaw, f.facing_yaw[[3, 0, 17, 39]])
+    assert np.array_equal(part.facing_yaw, f.facing_yaw[rows])  # the source is left alone

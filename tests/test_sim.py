@@ -98,6 +98,16 @@ def test_lying_on_the_floor_counts_as_a_fall(default_humanoid):
     assert fell
 
 
+def test_a_body_on_the_floor_flags_that_character_alone(default_humanoid):
+    sim, ctrl = _standing_sim(default_humanoid, n=4)
+    sim.datas[2].qvel[0] = 3.0  # shove one over
+    ever = np.zeros(4, dtype=bool)
+    for _ in range(90):
+        sim.step(ctrl)
+        ever |= sim.fallen(-1.0, -1.0)  # no height test: contacts alone
+    assert ever.tolist() == [False, False, True, False]
+
+
 def test_absurd_velocities_raise_a_blow_up_naming_the_character(default_humanoid):
     sim, ctrl = _standing_sim(default_humanoid, n=2)
     sim.datas[1].qvel[:] = 1e6

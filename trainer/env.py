@@ -20,7 +20,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from blender_addon.core.features import Features, features_from_datas
+from blender_addon.core.features import features_from_datas
 from blender_addon.core.observation import (
     KeyTable,
     frame_offset,
@@ -33,7 +33,7 @@ from blender_addon.core.reward import (
     imitation_reward,
     product_reward,
 )
-from blender_addon.core.rotations import heading_angle, quat_slerp
+from blender_addon.core.rotations import quat_slerp
 from blender_addon.core.sim import (
     MAX_SPEED,
     BatchSim,
@@ -48,11 +48,6 @@ from .sampler import StartSampler
 
 CONTROL_HZ = 30
 INT_FIELDS = ("clip", "f0", "k", "K", "end", "seg", "push_seed")
-
-
-def _set_rows(feats: Features, ids: np.ndarray, new: Features) -> None:
-    for name in Features.__dataclass_fields__:
-        getattr(feats, name)[ids] = getattr(new, name)
 
 
 class InbetweenEnv(VecEnv):
@@ -88,7 +83,7 @@ class InbetweenEnv(VecEnv):
         # observation's type, so the same values)
         self.key_table = KeyTable.of(bank.root_pos_m, bank.local_quat_wxyz, np.float32)
         self.ref_body_state = sim_body_state(bank.features).astype(np.float32)
-        self.ref_yaw = heading_angle(bank.features.body_quat_wxyz[:, 0])
+        self.ref_yaw = bank.features.derive().facing_yaw
         # the keys' slerp as PD targets at episode steps k, k + 1, k + 2 ([3, N, nu]) and the
         # episode (first frame, key interval) and step k each row was made for
         self._slerp_window = np.zeros((3, n, self.num_actions))
@@ -261,7 +256,7 @@ class InbetweenEnv(VecEnv):
             self._count(fell, low & ~fell, blown, time_out, ids)
             self.sampler.record(self.seg[ids], terminated[ids])
             self._reset_envs(ids)
-            _set_rows(self.feats, ids, features_from_datas(
+            self.feats = self.feats.with_rows(ids, features_from_datas(
                 sim.model, [sim.datas[i] for i in ids], sim.layout, sim.body_ids))
         self.obs = self._observations()
         extras = {"time_outs": torch.from_numpy(time_out),

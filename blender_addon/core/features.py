@@ -9,12 +9,12 @@ No bpy or torch here.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from .humanoid import HINGE_AXES
 from .kinematics import QposLayout, pose_to_qpos, qpos_to_pose
-from .rotations import cross, heading_angle, quat_from_yaw, quat_rotate
+from .rotations import cross, heading_angle, yaw_rotate
 from .skeleton import END_EFFECTORS, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS
 
 
@@ -29,34 +29,53 @@ class Features:
     com_m: np.ndarray  # [N, 3]
     com_vel: np.ndarray  # [N, 3]
 
-    @property
+    # Derived values are cached: the training step reads each several times. The arrays are
+    # treated as read-only once made; ``with_rows`` makes a new object instead of editing one.
+    @cached_property
     def facing_yaw(self) -> np.ndarray:
         return heading_angle(self.body_quat_wxyz[:, 0])
 
+    @cached_property
     def end_effectors_facing_m(self) -> np.ndarray:
         """Shape [N, 4, 3]: wrists and ankles relative to the root's ground point, in the
         facing frame."""
         ee = [JOINT_INDEX[n] for n in END_EFFECTORS]
         ground = self.body_pos_m[:, :1] * np.array([1.0, 1.0, 0.0])
-        inv = quat_from_yaw(-self.facing_yaw)[:, None]
-        return quat_rotate(inv, self.body_pos_m[:, ee] - ground)
+        return yaw_rotate(-self.facing_yaw[:, None], self.body_pos_m[:, ee] - ground)
+
+    def derive(self) -> Features:
+        """Compute the derived values now (a reference's, once for all its frames, so that
+        ``take`` hands them out); returns self."""
+        for name in _DERIVED:
+            getattr(self, name)
+        return self
 
     def take(self, idx) -> Features:
-        return Features(*(getattr(self, f)[idx] for f in self.__dataclass_fields__))
+        """Rows ``idx``, with the derived values already computed (row-wise, so the same)."""
+        out = Features(*(getattr(self, f)[idx] for f in self.__dataclass_fields__))
+        for name in _DERIVED:
+            if name in self.__dict__:
+                out.__dict__[name] = self.__dict__[name][idx]
+        return out
+
+    def with_rows(self, ids: np.ndarray, new: Features) -> Features:
+        """A copy with rows ``ids`` replaced by ``new``'s."""
+        arrays = [getattr(self, f).copy() for f in self.__dataclass_fields__]
+        for a, f in zip(arrays, self.__dataclass_fields__):
+            a[ids] = getattr(new, f)
+        return Features(*arrays)
+
+
+_DERIVED = ("facing_yaw", "end_effectors_facing_m")
 
 
 def _local_ang_vel(layout: QposLayout, qvel: np.ndarray) -> np.ndarray:
+    g = layout.gather
     out = np.zeros((qvel.shape[0], NUM_JOINTS, 3))
-    for name, adr in layout.qvel_adr.items():
-        k = JOINT_INDEX[name]
-        kind = layout.kind[name]
-        if kind == "ball":
-            out[:, k] = qvel[:, adr:adr + 3]
-        elif kind == "hinge":
-            axis = np.asarray(HINGE_AXES[name]) / np.linalg.norm(HINGE_AXES[name])
-            out[:, k] = qvel[:, adr:adr + 1] * axis
-        elif kind == "free":  # MuJoCo's free-joint angular velocity is in the body frame
-            out[:, k] = qvel[:, adr + 3:adr + 6]
+    out[:, g.ball_joints] = qvel[:, g.ball_qvel]
+    out[:, g.hinge_joints] = qvel[:, g.hinge_qvel, None] * g.hinge_axes
+    # MuJoCo's free-joint angular velocity is in the body frame
+    out[:, g.free_joint] = qvel[:, g.free_qvel + 3:g.free_qvel + 6]
     return out
 
 
@@ -71,23 +90,24 @@ def features_from_datas(model, datas, layout: QposLayout, body_ids: np.ndarray) 
     """Features of MjData objects whose kinematics are current (after mj_step/mj_forward)."""
     import mujoco
 
-    # whole arrays per MjData, then one gather for the batch: fewer small numpy calls
-    pos = np.stack([d.xpos for d in datas])[:, body_ids]
-    quat = np.stack([d.xquat for d in datas])[:, body_ids]
-    cvel = np.stack([d.cvel for d in datas])[:, body_ids]  # [ang, lin] at the root's subtree com
-    for d in datas:
-        mujoco.mj_subtreeVel(model, d)
-    subtree_com = np.stack([d.subtree_com for d in datas])
-    root_com = subtree_com[:, model.body_rootid[body_ids]]
-    ang = cvel[..., :3]
-    lin = cvel[..., 3:] + cross(ang, pos - root_com)
+    # whole arrays per MjData into preallocated batches in one pass, then one gather for the
+    # batch: the training loop does this for 64 characters every step
     root = body_ids[0]
-    com = subtree_com[:, root]
-    com_vel = np.stack([d.subtree_linvel[root] for d in datas])
-    qpos = np.stack([d.qpos for d in datas])
-    qvel = np.stack([d.qvel for d in datas])
+    n, d0 = len(datas), datas[0]
+    pos, quat, cvel, subtree_com = (np.empty((n,) + a.shape) for a in
+                                    (d0.xpos, d0.xquat, d0.cvel, d0.subtree_com))
+    com_vel, qpos, qvel = np.empty((n, 3)), np.empty((n, model.nq)), np.empty((n, model.nv))
+    for i, d in enumerate(datas):
+        mujoco.mj_subtreeVel(model, d)
+        pos[i], quat[i], cvel[i], subtree_com[i] = d.xpos, d.xquat, d.cvel, d.subtree_com
+        com_vel[i], qpos[i], qvel[i] = d.subtree_linvel[root], d.qpos, d.qvel
+    pos, quat, cvel = pos[:, body_ids], quat[:, body_ids], cvel[:, body_ids]
+    root_com = subtree_com[:, model.body_rootid[body_ids]]
+    ang = cvel[..., :3]  # [ang, lin] at the root's subtree com
+    lin = cvel[..., 3:] + cross(ang, pos - root_com)
     _, local = qpos_to_pose(layout, qpos)
-    return Features(pos, quat, lin, ang, local, _local_ang_vel(layout, qvel), com, com_vel)
+    return Features(pos, quat, lin, ang, local, _local_ang_vel(layout, qvel),
+                    subtree_com[:, root], com_vel)
 
 
 def reference_qpos_qvel(model, layout: QposLayout, root_pos_m: np.ndarray,

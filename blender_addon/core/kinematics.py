@@ -10,6 +10,7 @@ No bpy or torch here; MuJoCo only where a function says so.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -42,6 +43,46 @@ class QposLayout:
             va[name] = int(model.jnt_dofadr[jid])
         return QposLayout(qa, va, dict(humanoid.joint_kind), int(model.nq), int(model.nv))
 
+    @cached_property
+    def gather(self) -> JointGather:
+        return JointGather.of(self)
+
+
+@dataclass(frozen=True)
+class JointGather:
+    """Index arrays that read every joint of one kind from qpos / qvel in one call: the
+    training loop converts 64 characters' states every step, and per-joint slices were most
+    of that time."""
+
+    free_joint: int  # the root's index in the pose
+    free_qpos: int
+    free_qvel: int
+    ball_joints: np.ndarray  # [B] pose indices
+    ball_qpos: np.ndarray  # [B, 4] qpos columns
+    ball_qvel: np.ndarray  # [B, 3] qvel columns
+    hinge_joints: np.ndarray  # [H]
+    hinge_qpos: np.ndarray  # [H]
+    hinge_qvel: np.ndarray  # [H]
+    hinge_axes: np.ndarray  # [H, 3] unit
+
+    @staticmethod
+    def of(layout: QposLayout) -> JointGather:
+        names = {kind: [n for n in layout.qpos_adr if layout.kind[n] == kind]
+                 for kind in ("free", "ball", "hinge")}
+        (root,) = names["free"]
+        balls, hinges = names["ball"], names["hinge"]
+        axes = [np.asarray(HINGE_AXES[n]) / np.linalg.norm(HINGE_AXES[n]) for n in hinges]
+        return JointGather(
+            JOINT_INDEX[root], layout.qpos_adr[root], layout.qvel_adr[root],
+            np.array([JOINT_INDEX[n] for n in balls], dtype=np.int64),
+            np.array([layout.qpos_adr[n] + np.arange(4) for n in balls]).reshape(-1, 4),
+            np.array([layout.qvel_adr[n] + np.arange(3) for n in balls]).reshape(-1, 3),
+            np.array([JOINT_INDEX[n] for n in hinges], dtype=np.int64),
+            np.array([layout.qpos_adr[n] for n in hinges], dtype=np.int64),
+            np.array([layout.qvel_adr[n] for n in hinges], dtype=np.int64),
+            np.array(axes).reshape(-1, 3),
+        )
+
 
 def hinge_angle(q_wxyz: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """Twist angle (radians) of rotations q about a unit axis (swing-twist decomposition)."""
@@ -73,21 +114,13 @@ def pose_to_qpos(layout: QposLayout, root_pos_m: np.ndarray, local_quat_wxyz: np
 def qpos_to_pose(layout: QposLayout, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Canonical root position [T, 3] and local rotations [T, J, 4] from qpos [T, nq]."""
     qpos = np.atleast_2d(qpos)
-    t = qpos.shape[0]
-    local = np.zeros((t, NUM_JOINTS, 4))
+    g = layout.gather
+    local = np.zeros((qpos.shape[0], NUM_JOINTS, 4))
     local[..., 0] = 1.0
-    root = np.zeros((t, 3))
-    for name, adr in layout.qpos_adr.items():
-        k = JOINT_INDEX[name]
-        kind = layout.kind[name]
-        if kind == "free":
-            root = qpos[:, adr:adr + 3].copy()
-            local[:, k] = qpos[:, adr + 3:adr + 7]
-        elif kind == "ball":
-            local[:, k] = qpos[:, adr:adr + 4]
-        else:
-            axis = np.asarray(HINGE_AXES[name]) / np.linalg.norm(HINGE_AXES[name])
-            local[:, k] = quat_from_axis_angle(qpos[:, adr:adr + 1] * axis)
+    root = qpos[:, g.free_qpos:g.free_qpos + 3].copy()
+    local[:, g.free_joint] = qpos[:, g.free_qpos + 3:g.free_qpos + 7]
+    local[:, g.ball_joints] = qpos[:, g.ball_qpos]
+    local[:, g.hinge_joints] = quat_from_axis_angle(qpos[:, g.hinge_qpos, None] * g.hinge_axes)
     return root, quat_normalize(local)
 
 

@@ -16,12 +16,12 @@ import numpy as np
 from .features import Features
 from .rotations import (
     heading_angle,
-    matrix_from_quat,
     quat_conj,
-    quat_from_yaw,
     quat_mul,
-    quat_rotate,
+    quat_normalize,
     wrap_angle,
+    yaw_mul,
+    yaw_rotate,
 )  # fmt: skip
 from .skeleton import NUM_JOINTS
 
@@ -43,9 +43,11 @@ OBS_VERSION = 1
 
 
 def _rot6d(q_wxyz: np.ndarray) -> np.ndarray:
-    """First two columns of the rotation matrix, flattened: [..., 6]."""
-    m = matrix_from_quat(q_wxyz)
-    return np.concatenate([m[..., :, 0], m[..., :, 1]], axis=-1)
+    """First two columns of the rotation matrix, flattened: [..., 6] (``matrix_from_quat``'s
+    entries, written out so the third column is not computed)."""
+    w, x, y, z = np.moveaxis(quat_normalize(q_wxyz), -1, 0)
+    return np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w),
+                     2 * (x * y - z * w), 1 - 2 * (x * x + z * z), 2 * (y * z + x * w)], axis=-1)
 
 
 def key_pose_features(root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray) -> np.ndarray:
@@ -53,7 +55,7 @@ def key_pose_features(root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray) -> np
     taken relative to the key's own facing frame; the root height is kept."""
     yaw = heading_angle(local_quat_wxyz[:, 0])
     local = local_quat_wxyz.copy()
-    local[:, 0] = quat_mul(quat_from_yaw(-yaw), local_quat_wxyz[:, 0])
+    local[:, 0] = yaw_mul(-yaw, local_quat_wxyz[:, 0])
     return np.concatenate([_rot6d(local).reshape(len(local), -1), root_pos_m[:, 2:3]], axis=-1)
 
 
@@ -61,7 +63,7 @@ def frame_offset(from_pos_m: np.ndarray, from_yaw: np.ndarray, to_pos_m: np.ndar
                  to_yaw: np.ndarray) -> np.ndarray:
     """Facing frame ``to`` relative to facing frame ``from``: (dx, dy, cos dyaw, sin dyaw)."""
     d = (to_pos_m - from_pos_m) * np.array([1.0, 1.0, 0.0])
-    local = quat_rotate(quat_from_yaw(-from_yaw), d)
+    local = yaw_rotate(-from_yaw, d)
     dyaw = wrap_angle(to_yaw - from_yaw)
     return np.stack([local[:, 0], local[:, 1], np.cos(dyaw), np.sin(dyaw)], axis=-1)
 
@@ -77,12 +79,12 @@ def sim_body_state(sim: Features) -> np.ndarray:
     """Bodies in the character's facing frame: position from the root's ground point,
     orientation (6D), linear and angular velocity: [N, J*15]."""
     yaw = sim.facing_yaw
-    inv = quat_from_yaw(-yaw)[:, None]
+    inv = -yaw[:, None]
     ground = sim.body_pos_m[:, :1] * np.array([1.0, 1.0, 0.0])
-    pos = quat_rotate(inv, sim.body_pos_m - ground)
-    ori = _rot6d(quat_mul(inv, sim.body_quat_wxyz))
-    lin = quat_rotate(inv, sim.body_lin_vel)
-    ang = quat_rotate(inv, sim.body_ang_vel)
+    pos = yaw_rotate(inv, sim.body_pos_m - ground)
+    ori = _rot6d(yaw_mul(inv, sim.body_quat_wxyz))
+    lin = yaw_rotate(inv, sim.body_lin_vel)
+    ang = yaw_rotate(inv, sim.body_ang_vel)
     return np.concatenate([pos, ori, lin, ang], axis=-1).reshape(len(yaw), -1)
 
 

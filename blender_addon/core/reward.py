@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .features import Features
-from .rotations import axis_angle_from_quat, quat_conj, quat_mul, wrap_angle
+from .rotations import axis_angle_from_quat, quat_conj, quat_mul, sum_last, wrap_angle
 from .skeleton import JOINT_NAMES
 
 # ScaDiver's joint weights; joints it leaves unnamed get 0.2; wrists (welded here) and toes (a
@@ -52,18 +52,18 @@ def imitation_reward(sim: Features, ref: Features, k: RewardKernels = RewardKern
     """Score simulated characters against the reference at the same instants (batched)."""
     w = WEIGHTS / WEIGHTS.sum()
     rot_err = axis_angle_from_quat(quat_mul(quat_conj(sim.local_quat_wxyz), ref.local_quat_wxyz))
-    e_pose = (np.sum(rot_err**2, axis=-1) * w).sum(axis=-1)
-    e_vel = (np.sum((sim.local_ang_vel - ref.local_ang_vel) ** 2, axis=-1) * w).sum(axis=-1)
-    e_ee = np.mean(np.sum((sim.end_effectors_facing_m() - ref.end_effectors_facing_m()) ** 2,
-                          axis=-1), axis=-1)
-    dp = np.sum((sim.body_pos_m[:, 0] - ref.body_pos_m[:, 0]) ** 2, axis=-1)
-    dth = np.sum(axis_angle_from_quat(quat_mul(quat_conj(sim.body_quat_wxyz[:, 0]),
-                                               ref.body_quat_wxyz[:, 0])) ** 2, axis=-1)
-    dv = np.sum((sim.body_lin_vel[:, 0] - ref.body_lin_vel[:, 0]) ** 2, axis=-1)
-    dw = np.sum((sim.body_ang_vel[:, 0] - ref.body_ang_vel[:, 0]) ** 2, axis=-1)
+    e_pose = (sum_last(rot_err**2) * w).sum(axis=-1)
+    e_vel = (sum_last((sim.local_ang_vel - ref.local_ang_vel) ** 2) * w).sum(axis=-1)
+    e_ee = np.mean(sum_last((sim.end_effectors_facing_m - ref.end_effectors_facing_m) ** 2),
+                   axis=-1)
+    dp = sum_last((sim.body_pos_m[:, 0] - ref.body_pos_m[:, 0]) ** 2)
+    dth = sum_last(axis_angle_from_quat(quat_mul(quat_conj(sim.body_quat_wxyz[:, 0]),
+                                                 ref.body_quat_wxyz[:, 0])) ** 2)
+    dv = sum_last((sim.body_lin_vel[:, 0] - ref.body_lin_vel[:, 0]) ** 2)
+    dw = sum_last((sim.body_ang_vel[:, 0] - ref.body_ang_vel[:, 0]) ** 2)
     e_root = dp + 0.1 * dth + 0.01 * dv + 0.001 * dw
-    e_com = np.sum((sim.com_m - ref.com_m) ** 2, axis=-1) + 0.1 * np.sum(
-        (sim.com_vel - ref.com_vel) ** 2, axis=-1)
+    e_com = sum_last((sim.com_m - ref.com_m) ** 2) + 0.1 * sum_last(
+        (sim.com_vel - ref.com_vel) ** 2)
     terms = RewardTerms(e_pose, e_vel, e_ee, e_root, e_com, np.zeros_like(e_pose))
     return replace(terms, total=product_reward(terms, k))
 

@@ -13,10 +13,29 @@ _AXIS_INDEX = {"X": 0, "Y": 1, "Z": 2}
 _EPS = 1e-12
 
 
+def sum_last(a: np.ndarray) -> np.ndarray:
+    """``np.sum(a, axis=-1)`` over a short last axis (3 or 4 here), added left to right as
+    NumPy's reduction adds it, so the same bits, without its per-row reduction loop: about 10x
+    faster on the training loop's [64, 22, 4] arrays."""
+    a = np.asarray(a)
+    if a.shape[-1] < 2:
+        return np.sum(a, axis=-1)
+    out = a[..., 0] + a[..., 1]
+    for i in range(2, a.shape[-1]):
+        out += a[..., i]
+    return out
+
+
+def norm_last(a: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(a, axis=-1)`` the same way as ``sum_last``."""
+    a = np.asarray(a)
+    return np.sqrt(sum_last(a * a))
+
+
 def quat_normalize(q_wxyz: np.ndarray) -> np.ndarray:
     """Unit quaternions with a non-negative w (one canonical sign per rotation)."""
     q = np.asarray(q_wxyz, dtype=np.float64)
-    q = q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), _EPS)
+    q = q / np.maximum(norm_last(q)[..., None], _EPS)
     return np.where(q[..., :1] < 0.0, -q, q)
 
 
@@ -70,7 +89,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def quat_from_axis_angle(rotvec: np.ndarray) -> np.ndarray:
     """Axis-angle vectors ``[..., 3]`` (radians, angle = norm) to quaternions."""
     r = np.asarray(rotvec, dtype=np.float64)
-    angle = np.linalg.norm(r, axis=-1, keepdims=True)
+    angle = norm_last(r)[..., None]
     half = 0.5 * angle
     # sin(x/2)/x, with its Taylor series near 0 to stay exact for tiny angles
     k = np.where(angle > 1e-8, np.sin(half) / np.maximum(angle, _EPS), 0.5 - angle**2 / 48.0)
@@ -81,7 +100,7 @@ def axis_angle_from_quat(q_wxyz: np.ndarray) -> np.ndarray:
     """Quaternions to axis-angle vectors with angle in [0, pi] (the shortest rotation)."""
     q = quat_normalize(q_wxyz)
     w = np.clip(q[..., :1], -1.0, 1.0)
-    s = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    s = norm_last(q[..., 1:])[..., None]
     angle = 2.0 * np.arctan2(s, w)
     k = np.where(s > 1e-8, angle / np.maximum(s, _EPS), 2.0 + s**2 / 3.0)
     return q[..., 1:] * k
@@ -177,7 +196,7 @@ def quat_slerp(a_wxyz: np.ndarray, b_wxyz: np.ndarray, t: np.ndarray) -> np.ndar
     a = quat_normalize(a_wxyz)
     b = quat_normalize(b_wxyz)
     t = np.asarray(t, dtype=np.float64)[..., None]
-    dot = np.sum(a * b, axis=-1, keepdims=True)
+    dot = sum_last(a * b)[..., None]
     b = np.where(dot < 0.0, -b, b)
     dot = np.abs(dot)
     theta = np.arccos(np.clip(dot, -1.0, 1.0))
@@ -218,6 +237,42 @@ def heading_angle(q_wxyz: np.ndarray) -> np.ndarray:
 
 def quat_from_yaw(yaw_rad: np.ndarray) -> np.ndarray:
     return _axis_quat("Z", yaw_rad)
+
+
+# Rotations about Z alone, with the products of the quaternion's zero x and y left out: the
+# same bits as the general functions (up to the sign of a zero), at a third of the work. Every
+# training step turns each body of 64 characters into its facing frame.
+def _yaw_wz(yaw_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    half = 0.5 * np.asarray(yaw_rad, dtype=np.float64)
+    return np.cos(half), np.sin(half)
+
+
+def yaw_rotate(yaw_rad: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``quat_rotate(quat_from_yaw(yaw_rad), v)``; ``yaw_rad`` broadcasts against
+    ``v[..., 0]``."""
+    w, z = _yaw_wz(yaw_rad)
+    v = np.asarray(v, dtype=np.float64)
+    vx, vy = v[..., 0], v[..., 1]
+    t0, t1 = -2.0 * (z * vy), 2.0 * (z * vx)
+    out = np.empty(np.broadcast_shapes(w.shape, vx.shape) + (3,))
+    out[..., 0] = (vx + w * t0) - z * t1
+    out[..., 1] = (vy + w * t1) + z * t0
+    out[..., 2] = v[..., 2]
+    return out
+
+
+def yaw_mul(yaw_rad: np.ndarray, q_wxyz: np.ndarray) -> np.ndarray:
+    """``quat_mul(quat_from_yaw(yaw_rad), q_wxyz)``; ``yaw_rad`` broadcasts against
+    ``q_wxyz[..., 0]``."""
+    w, z = _yaw_wz(yaw_rad)
+    q = np.asarray(q_wxyz, dtype=np.float64)
+    bw, bx, by, bz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(np.broadcast_shapes(w.shape, bw.shape) + (4,))
+    out[..., 0] = w * bw - z * bz
+    out[..., 1] = w * bx - z * by
+    out[..., 2] = w * by + z * bx
+    out[..., 3] = w * bz + z * bw
+    return out
 
 
 def wrap_angle(angle_rad: np.ndarray) -> np.ndarray:

@@ -299,10 +299,19 @@ class BatchSim:
     def fallen(self, min_hips_m: float, min_head_m: float) -> np.ndarray:
         """Shape [n] bool: a non-foot body touches the floor, or hips/head are too low."""
         hips, head = self.body_id["Hips"], self.body_id["Head"]
-        z = np.array([(d.xpos[hips, 2], d.xpos[head, 2]) for d in self.datas])
-        out = (z[:, 0] < min_hips_m) | (z[:, 1] < min_head_m)
+        z = np.empty((self.n, 2))
         for i, d in enumerate(self.datas):
-            nc = d.ncon
-            if nc and not out[i]:
-                out[i] = self._non_foot_geom[d.contact.geom[:nc]].any()
+            z[i] = d.xpos[hips, 2], d.xpos[head, 2]
+        out = (z[:, 0] < min_hips_m) | (z[:, 1] < min_head_m)
+        # every standing character's contacts in one lookup (per-character lookups were most
+        # of this check's time in training)
+        owners, geoms = [], []
+        for i, d in enumerate(self.datas):
+            if d.ncon and not out[i]:
+                owners.append(i)
+                geoms.append(d.contact.geom)
+        if geoms:
+            starts = np.cumsum([0] + [len(g) for g in geoms[:-1]])
+            hit = self._non_foot_geom[np.concatenate(geoms)].any(axis=1)
+            out[owners] = np.logical_or.reduceat(hit, starts)
         return out
