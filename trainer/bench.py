@@ -6,8 +6,11 @@ Figures, all in control steps per second over all characters of this process:
 policy), ``physics_only`` (``BatchSim.step`` alone on the same characters, threads and kind of
 states: reference-initialised episodes of 1 s tracking the keys).
 
-``compare_bench`` runs a candidate config and a baseline alternately in one process, so both
-see the same sitting of the machine (its speed drifts by up to a third between sittings).
+The physics-only and env-only figures come from short bursts between the training iterations
+(the episodes put back after each), so both sides of the ratio see the same sittings of the
+machine. ``compare_bench`` runs a candidate config and a baseline alternately in one process,
+so both see the same sitting of the machine (its speed drifts by up to a third between
+sittings).
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ from .runner import Trainer, make_env, physics_threads
 DEFAULT_CONFIG = os.path.join(os.path.dirname(__file__), "configs", "default.toml")
 
 
-def _physics_rate(env, seconds: float) -> float:
+def _physics_steps(env, seconds: float) -> tuple[int, float]:
+    """Character-steps and seconds inside ``BatchSim.step`` over at least ``seconds``."""
     steps, busy = 0, 0.0
     while busy < seconds:
         env._reset_envs(np.arange(env.num_envs))
@@ -38,16 +42,37 @@ def _physics_rate(env, seconds: float) -> float:
             busy += time.perf_counter() - t0
             env.k += 1
             steps += 1
-    return steps * env.num_envs / busy
+    return steps * env.num_envs, busy
 
 
-def _env_rate(env, seconds: float) -> float:
+def _env_steps(env, seconds: float) -> tuple[int, float]:
+    """Character-steps and seconds of ``env.step`` with zero actions over ``seconds``."""
     zero = torch.zeros(env.num_envs, env.num_actions)
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         env.step(zero)
         steps += 1
-    return steps * env.num_envs / (time.perf_counter() - t0)
+    return steps * env.num_envs, time.perf_counter() - t0
+
+
+class _Bursts:
+    """Physics-only and env-only bursts after every training iteration, so that all three
+    rates see the same sittings of the machine (a burst measured once at the end drifted by a
+    third between runs); the training episodes are put back after each burst."""
+
+    def __init__(self, env, seconds_each: float):
+        self.env, self.seconds = env, seconds_each
+        self.physics, self.env_only = [0, 0.0], [0, 0.0]
+
+    def __call__(self, _row=None) -> None:
+        env = self.env
+        state, stats = env.state_dict(), dict(env.stats)
+        for total, measure in ((self.physics, _physics_steps), (self.env_only, _env_steps)):
+            steps, seconds = measure(env, self.seconds)
+            total[0] += steps
+            total[1] += seconds
+            env.load_state_dict(state)
+            env.stats = dict(stats)
 
 
 def run_bench(config: str | None = None, iterations: int = 4, num_envs: int = 0,
@@ -61,12 +86,13 @@ def run_bench(config: str | None = None, iterations: int = 4, num_envs: int = 0,
     env = make_env(cfg)
     trainer = Trainer(env, cfg, None, quiet=True)
     trainer.learn(1)  # warm-up: allocations, first-touch memory
-    rows = trainer.learn(iterations)[-iterations:]
+    bursts = _Bursts(env, seconds / iterations)
+    rows = trainer.learn(iterations, on_iteration=bursts)[-iterations:]
     steps = sum(r["steps"] for r in rows)
     collect = sum(r["collect_s"] for r in rows)
     learn = sum(r["learn_s"] for r in rows)
-    env_only = _env_rate(env, seconds)
-    physics = _physics_rate(env, seconds)
+    env_only = bursts.env_only[0] / bursts.env_only[1]
+    physics = bursts.physics[0] / bursts.physics[1]
     full = steps / (collect + learn)
     env.close()
     return {

@@ -321,6 +321,7 @@ class InbetweenEnv(VecEnv):
             self._mj.mj_setState(self.sim.model, d, states[i], self._state_spec)
             self._set_pushes(i)
         self.episode_length_buf = torch.from_numpy(self.k.copy())
+        self._slerp_made[:] = -1  # the window holds whatever episodes ran before
         self.obs = TensorDict({"policy": state["obs_policy"].clone(),
                                "critic": state["obs_critic"].clone()},
                               batch_size=[self.num_envs])

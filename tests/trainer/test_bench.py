@@ -53,3 +53,27 @@ def test_bench_against_a_baseline_runs_both_configs_alternately_and_means_each(t
 def test_bench_refuses_zero_repeats_with_one_line():
     out = run_cli("bench", "--against", "default", "--repeats", "0")
     assert out.returncode != 0 and "--repeats 0" in out.stderr
+
+
+def test_the_benchs_bursts_between_iterations_leave_the_training_episodes_as_they_were(
+        tmp_path):
+    import numpy as np
+    import torch
+    from trainer_helpers import tiny_config
+
+    from trainer.bench import _Bursts
+    from trainer.runner import make_env
+
+    cfg = load_config(tiny_config(tmp_path / "tiny.toml", env={"num_envs": 4, "threads": 1}))
+    plain, bursted = make_env(cfg), make_env(cfg)
+    bursts = _Bursts(bursted, seconds_each=0.05)
+    actions = torch.randn(12, 4, plain.num_actions, generator=torch.Generator().manual_seed(1))
+    for t, a in enumerate(actions):
+        if t in (3, 8):
+            bursts()
+        (o1, r1, d1, _), (o2, r2, d2, _) = plain.step(a * 0.2), bursted.step(a * 0.2)
+        assert torch.equal(o1["policy"], o2["policy"]) and torch.equal(r1, r2)
+        assert torch.equal(d1, d2)
+    assert plain.take_stats() == bursted.take_stats()
+    assert bursts.physics[0] > 0 and bursts.env_only[0] > 0
+    assert np.all(np.array(bursts.physics[1:] + bursts.env_only[1:]) > 0)
