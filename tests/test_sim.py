@@ -143,3 +143,34 @@ def test_pd_targets_put_each_joints_rotation_in_its_own_actuators(default_humano
     # Frames stacked in any batch shape give each frame's own targets.
     assert np.array_equal(layout.ctrl_from_pose(rot[None])[0], got)
     assert np.array_equal(layout.ctrl_from_pose(rot[1]), got[1])
+
+
+def test_pose_and_joint_velocities_read_from_qpos_qvel_joint_by_joint(default_humanoid):
+    from blender_addon.core.features import _local_ang_vel
+    from blender_addon.core.humanoid import HINGE_AXES
+    from blender_addon.core.kinematics import QposLayout, qpos_to_pose
+    from blender_addon.core.rotations import quat_from_axis_angle, quat_normalize
+    from blender_addon.core.skeleton import JOINT_INDEX
+
+    layout = QposLayout.of(default_humanoid)
+    rng = np.random.default_rng(4)
+    qpos, qvel = rng.normal(size=(5, layout.nq)), rng.normal(size=(5, layout.nv))
+    root, local = qpos_to_pose(layout, qpos)
+    ang = _local_ang_vel(layout, qvel)
+    seen = set()
+    for name, adr in layout.qpos_adr.items():
+        k, v = JOINT_INDEX[name], layout.qvel_adr[name]
+        kind = layout.kind[name]
+        seen.add(kind)
+        if kind == "free":
+            assert np.array_equal(root, qpos[:, adr:adr + 3])
+            want, want_w = qpos[:, adr + 3:adr + 7], qvel[:, v + 3:v + 6]
+        elif kind == "ball":
+            want, want_w = qpos[:, adr:adr + 4], qvel[:, v:v + 3]
+        else:
+            axis = np.asarray(HINGE_AXES[name]) / np.linalg.norm(HINGE_AXES[name])
+            want = quat_from_axis_angle(qpos[:, adr:adr + 1] * axis)
+            want_w = qvel[:, v:v + 1] * axis
+        assert np.array_equal(local[:, k], quat_normalize(want)), name
+        assert np.array_equal(ang[:, k], want_w), name
+    assert seen == {"free", "ball", "hinge"}
