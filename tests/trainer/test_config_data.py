@@ -150,3 +150,27 @@ def test_missing_cache_is_a_data_error(tmp_path):
 
     with pytest.raises(DataError, match="does not exist"):
         load_clips(tmp_path / "nope.npz")
+
+
+def test_each_kept_checkpoints_config_rebuilds_the_models_and_ppo_it_was_trained_with():
+    # a checkpoint's toml must name what it trained with: a later change of the trainer's
+    # defaults must not change (or break) a resumed run
+    from trainer.checkpoint import load_checkpoint
+
+    checkpoints = ROOT / "trainer" / "checkpoints"
+    kept = sorted(checkpoints.glob("*_it*.pt"))
+    assert kept
+    for pt in kept:
+        stored = load_checkpoint(pt)["config"]
+        cfg = load_config(checkpoints / (pt.name.rsplit("_it", 1)[0] + ".toml"))
+        for section, names in (("ppo", ("num_steps_per_env", "num_learning_epochs",
+                                        "num_mini_batches")),
+                               ("policy", ("encoder_dims", "latent_dim", "decoder_dims",
+                                           "critic_dims")),
+                               ("env", ("num_envs", "observation", "reference"))):
+            for name in names:
+                want = stored[section][name]
+                got = getattr(getattr(cfg, section), name)
+                same = (tuple(got) == tuple(want) if isinstance(want, (list, tuple))
+                        else got == want)
+                assert same, f"{pt.name}: {section}.{name} {got} != {want}"
