@@ -27,7 +27,7 @@ class EnvConfig:
     """Clip names to train on; empty: all clips (minus the split's validation clips)."""
     split: str = ""
     """Split file (trainer/splits/*.json); its validation clips are left out. Empty: none."""
-    num_envs: int = 64
+    num_envs: int = 128
     """Characters simulated together in one process."""
     threads: int = 0
     """Physics threads; 0: one per CPU core (per process under torchrun: cores / processes)."""
@@ -123,7 +123,7 @@ class PolicyConfig:
 
 @dataclass(frozen=True)
 class PpoConfig:
-    num_steps_per_env: int = 32
+    num_steps_per_env: int = 16
     """Control steps per environment per iteration (batch = this × num_envs × processes)."""
     num_learning_epochs: int = 2
     """Passes over each batch."""
