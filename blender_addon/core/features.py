@@ -91,7 +91,7 @@ def features_from_datas(model, datas, layout: QposLayout, body_ids: np.ndarray) 
     import mujoco
 
     # whole arrays per MjData into preallocated batches in one pass, then one gather for the
-    # batch: the training loop does this for 64 characters every step
+    # batch: the training loop does this for every character every step
     root = body_ids[0]
     n, d0 = len(datas), datas[0]
     pos, quat, cvel, subtree_com = (np.empty((n,) + a.shape) for a in

@@ -51,7 +51,7 @@ class QposLayout:
 @dataclass(frozen=True)
 class JointGather:
     """Index arrays that read every joint of one kind from qpos / qvel in one call: the
-    training loop converts 64 characters' states every step, and per-joint slices were most
+    training loop converts every character's state every step, and per-joint slices were most
     of that time."""
 
     free_joint: int  # the root's index in the pose

@@ -241,7 +241,7 @@ def quat_from_yaw(yaw_rad: np.ndarray) -> np.ndarray:
 
 # Rotations about Z alone, with the products of the quaternion's zero x and y left out: the
 # same bits as the general functions (up to the sign of a zero), at a third of the work. Every
-# training step turns each body of 64 characters into its facing frame.
+# training step turns each body of every character into its facing frame.
 def _yaw_wz(yaw_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     half = 0.5 * np.asarray(yaw_rad, dtype=np.float64)
     return np.cos(half), np.sin(half)
