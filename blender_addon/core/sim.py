@@ -299,15 +299,14 @@ class BatchSim:
     def fallen(self, min_hips_m: float, min_head_m: float) -> np.ndarray:
         """Shape [n] bool: a non-foot body touches the floor, or hips/head are too low."""
         hips, head = self.body_id["Hips"], self.body_id["Head"]
-        z = np.empty((self.n, 2))
-        for i, d in enumerate(self.datas):
-            z[i] = d.xpos[hips, 2], d.xpos[head, 2]
-        out = (z[:, 0] < min_hips_m) | (z[:, 1] < min_head_m)
+        out = np.zeros(self.n, dtype=bool)
         # every standing character's contacts in one lookup (per-character lookups were most
         # of this check's time in training)
         owners, geoms = [], []
         for i, d in enumerate(self.datas):
-            if d.ncon and not out[i]:
+            if d.xpos[hips, 2] < min_hips_m or d.xpos[head, 2] < min_head_m:
+                out[i] = True
+            elif d.ncon:
                 owners.append(i)
                 geoms.append(d.contact.geom)
         if geoms:
