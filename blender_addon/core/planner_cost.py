@@ -114,14 +114,11 @@ class StepCost:
                  weights: CostWeights = CostWeights(), min_hips_fraction: float = 0.45):
         self.w = weights
         self.s = sensors
-        balls = [n for n in JOINT_NAMES if layout.kind.get(n) == "ball"]
-        hinges = [n for n in JOINT_NAMES if layout.kind.get(n) == "hinge"]
-        self.ball_adr = np.array([layout.qpos_adr[n] for n in balls])
-        self.hinge_adr = np.array([layout.qpos_adr[n] for n in hinges])
-        self.ball_w = np.array([JOINT_WEIGHT.get(n, 0.2) for n in balls])
-        self.hinge_w = np.array([JOINT_WEIGHT.get(n, 0.2) for n in hinges])
-        self.ball_j = np.array([JOINT_NAMES.index(n) for n in balls])
-        self.hinge_j = np.array([JOINT_NAMES.index(n) for n in hinges])
+        g = layout.gather
+        self.ball_qpos, self.hinge_adr = g.ball_qpos, g.hinge_qpos
+        self.ball_j, self.hinge_j = g.ball_joints, g.hinge_joints
+        self.ball_w = np.array([JOINT_WEIGHT.get(JOINT_NAMES[j], 0.2) for j in g.ball_joints])
+        self.hinge_w = np.array([JOINT_WEIGHT.get(JOINT_NAMES[j], 0.2) for j in g.hinge_joints])
         self.root_adr = layout.qpos_adr["Hips"]
         self.root_vel_adr = layout.qvel_adr["Hips"]
         self.min_hips_m = min_hips_fraction * rest_hips_m
@@ -131,8 +128,8 @@ class StepCost:
                    ) -> np.ndarray:
         """Σ_j w_j θ_j² of the joint rotations (not the root); ``joints`` [..., J] bool: only
         those (a partial key's)."""
-        qs = sim.qpos[..., self.ball_adr[:, None] + np.arange(4)]
-        qr = ref.qpos[..., self.ball_adr[:, None] + np.arange(4)]
+        qs = sim.qpos[..., self.ball_qpos]
+        qr = ref.qpos[..., self.ball_qpos]
         dot = np.clip(np.abs(np.sum(qs * qr, axis=-1)), 0.0, 1.0)
         ball = (2.0 * np.arccos(dot)) ** 2
         hinge = (sim.qpos[..., self.hinge_adr] - ref.qpos[..., self.hinge_adr]) ** 2
