@@ -116,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
                    "low-passed")
     p.add_argument("--refine-memory", type=float, default=PlannerConfig().refine_offset_memory,
                    help="the second pass's offset memory")
+    p.add_argument("--kept", type=int, default=PlannerConfig().kept,
+                   help="states kept per segment (0: samples / 10)")
+    p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
     p.add_argument("--random-pushes", type=int, default=None, metavar="SEED")
@@ -136,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
                            refine_samples=args.refine_samples,
                            refine_noise_scale=args.refine_noise,
                            refine_smooth_s=args.refine_smooth,
-                           refine_offset_memory=args.refine_memory)
+                           refine_offset_memory=args.refine_memory,
+                           kept=args.kept, threads=args.threads)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

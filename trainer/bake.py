@@ -85,22 +85,32 @@ def _planner_record(config) -> dict:
 
 
 def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0, 1.0),
-             budget: int = 400, seed: int = 0, kinematic_file: str | None = None,
+             budget: int | None = None, seed: int = 0, kinematic_file: str | None = None,
              max_clips: int = 0, progress=None, lock_feet: bool = False) -> dict:
     """Bake every clip of the ``ClipSet`` not in the manifest yet (at most ``max_clips``, 0:
     all); returns the manifest."""
     from blender_addon.core.defaults import default_humanoid
     from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE
-    from blender_addon.core.planner import PlannerConfig
+    from blender_addon.core.planner import PlannerConfig, sampling_noise_rad
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     manifest = read_manifest(out)
-    made_with = {"humanoid_hash": default_humanoid().model_hash, "budget": budget,
+    humanoid = default_humanoid()
+    config = PlannerConfig(lock_feet=lock_feet) if budget is None else PlannerConfig(
+        samples=budget, lock_feet=lock_feet)
+    budget = config.samples
+    made_with = {"humanoid_hash": humanoid.model_hash, "budget": budget,
                  "seed": seed, "interval_s": list(interval_s),
                  "kinematic_hash": _file_hash(Path(kinematic_file or DEFAULT_KINEMATIC_FILE)),
-                 "planner": _planner_record(PlannerConfig(samples=budget, lock_feet=lock_feet))}
+                 "planner": _planner_record(config),
+                 # the sampling noise is a table in the planner's code, not a config field
+                 "noise_rad": [round(float(x), 6) for x in sampling_noise_rad(humanoid, config)]}
     before = json.loads(json.dumps(manifest.get("made_with", made_with)))
+    if "noise_rad" not in before:
+        raise ValueError(f"{out} holds a bake whose manifest does not record the planner's "
+                         "sampling noise (made before it was recorded), so it cannot be "
+                         "checked against today's planner: bake into another folder")
     # a planner option added after a bake was made is off by default, as the bake was made
     defaults = _planner_record(PlannerConfig())
     for k, v in defaults.items():

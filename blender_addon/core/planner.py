@@ -131,6 +131,25 @@ class PlannerConfig:
         return max(1, self.kept or self.samples // 10)
 
 
+def sampling_noise_rad(humanoid, config: PlannerConfig) -> np.ndarray:
+    """[nu]: the offsets' standard deviation (rad) per actuated coordinate, ``noise_scale``
+    applied: what a bake records of how its planner sampled."""
+    from .sim import ActuatorLayout
+
+    actuators = ActuatorLayout.of(humanoid)
+    table = dict(NOISE_RAD)
+    if config.knee_noise_rad is not None:
+        table.update({k: (config.knee_noise_rad, 0.0, 0.0) for k in KNEES})
+    sigma = np.zeros(actuators.nu)
+    for name, first in zip(actuators.joints, actuators.first):
+        s = table.get(name)
+        if s is None:
+            continue
+        n = 3 if humanoid.joint_kind[name] == "ball" else 1
+        sigma[first:first + n] = s[:n]
+    return sigma * config.noise_scale
+
+
 @dataclass
 class PlanStats:
     samples: int = 0
@@ -197,23 +216,11 @@ class SamplingPlanner:
         self.substeps = humanoid.config.physics_hz // 30
         self.cost = StepCost(self.layout, self.sensors, humanoid.skeleton.offsets_m[0, 2],
                              config.weights)
-        self.sigma = self._noise(humanoid) * config.noise_scale
+        self.sigma = sampling_noise_rad(humanoid, config)
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.nstate = mujoco.mj_stateSize(self.model, self.spec)
         self.threads = max(1, config.threads or os.cpu_count() or 1)
 
-    def _noise(self, humanoid) -> np.ndarray:
-        table = dict(NOISE_RAD)
-        if self.config.knee_noise_rad is not None:
-            table.update({k: (self.config.knee_noise_rad, 0.0, 0.0) for k in KNEES})
-        sigma = np.zeros(self.actuators.nu)
-        for name, first in zip(self.actuators.joints, self.actuators.first):
-            s = table.get(name)
-            if s is None:
-                continue
-            n = 3 if humanoid.joint_kind[name] == "ball" else 1
-            sigma[first:first + n] = s[:n]
-        return sigma
 
     def start_state(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         mj = self._mj

@@ -60,6 +60,24 @@ def test_a_bake_made_before_an_option_resumes_only_with_the_option_off(two_clips
     assert sorted(run_bake(two_clips, tmp_path, budget=20)["clips"]) == ["a", "b"]
 
 
+def test_a_bake_made_with_other_sampling_noise_or_without_its_record_is_refused(two_clips,
+                                                                              tmp_path):
+    run_bake(two_clips, tmp_path, budget=20, max_clips=1)
+    path = tmp_path / "manifest.json"
+    manifest = json.loads(path.read_text())
+    noise = manifest["made_with"]["noise_rad"]
+    assert max(noise) > 0 and min(noise) == 0  # legs and trunk sampled, arms not
+    manifest["made_with"]["noise_rad"] = [0.6 * x for x in noise]  # e.g. another knees' table
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match="bake into another folder"):
+        run_bake(two_clips, tmp_path, budget=20)
+    del manifest["made_with"]["noise_rad"]
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match="does not record the planner's sampling noise"):
+        run_bake(two_clips, tmp_path, budget=20)
+    assert list(json.loads(path.read_text())["clips"]) == ["a"]  # nothing baked on top
+
+
 def test_drawn_intervals_are_in_range_and_the_same_on_every_run():
     drawn = [clip_interval(f"clip_{i}", (0.5, 2.0), 3) for i in range(50)]
     assert all(0.5 <= d <= 2.0 for d in drawn) and np.std(drawn) > 0.2
