@@ -221,7 +221,6 @@ class SamplingPlanner:
         self.nstate = mujoco.mj_stateSize(self.model, self.spec)
         self.threads = max(1, config.threads or os.cpu_count() or 1)
 
-
     def start_state(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         mj = self._mj
         d = mj.MjData(self.model)
