@@ -91,15 +91,14 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
     all); returns the manifest."""
     from blender_addon.core.defaults import default_humanoid
     from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE
-    from blender_addon.core.planner import PlannerConfig, sampling_noise_rad
+    from blender_addon.core.planner import DEFAULT_SAMPLES, PlannerConfig, sampling_noise_rad
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     manifest = read_manifest(out)
     humanoid = default_humanoid()
-    config = PlannerConfig(lock_feet=lock_feet) if budget is None else PlannerConfig(
-        samples=budget, lock_feet=lock_feet)
-    budget = config.samples
+    budget = DEFAULT_SAMPLES if budget is None else budget
+    config = PlannerConfig(samples=budget, lock_feet=lock_feet)
     made_with = {"humanoid_hash": humanoid.model_hash, "budget": budget,
                  "seed": seed, "interval_s": list(interval_s),
                  "kinematic_hash": _file_hash(Path(kinematic_file or DEFAULT_KINEMATIC_FILE)),

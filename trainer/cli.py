@@ -17,8 +17,6 @@ CONFIGS = Path(__file__).resolve().parent / "configs"
 
 
 def _parser() -> argparse.ArgumentParser:
-    from blender_addon.core.planner import DEFAULT_SAMPLES
-
     p = argparse.ArgumentParser(prog="python -m trainer", description="Train, export and "
                                 "evaluate Physics In-between policies (PPO with rsl_rl).",
                                 epilog="python -m trainer kinematic --help: the learned "
@@ -113,8 +111,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="the split's set to bake (training)")
     bk.add_argument("--interval", type=float, nargs="+", default=[1.0], metavar="S",
                     help="seconds between keys, or a range LO HI drawn per clip (1.0)")
-    bk.add_argument("--budget", type=int, default=DEFAULT_SAMPLES,
-                    help=f"planner samples per 0.1 s ({DEFAULT_SAMPLES}, the planner's default)")
+    bk.add_argument("--budget", type=int, default=None, metavar="SAMPLES",
+                    help="planner samples per 0.1 s (default: the planner's own)")
     bk.add_argument("--seed", type=int, default=0)
     bk.add_argument("--max-clips", type=int, default=0, help="stop after this many (0: all)")
     bk.add_argument("--feet", choices=("free", "locked"), default="free",

@@ -49,6 +49,15 @@ def test_a_bake_folder_made_otherwise_is_refused(two_clips, tmp_path):
         run_bake(two_clips, tmp_path, budget=40)
 
 
+def test_without_a_budget_a_bake_is_made_at_the_planners_default(two_clips, tmp_path):
+    from blender_addon.core.planner import DEFAULT_SAMPLES
+
+    run_bake(two_clips, tmp_path, budget=20, max_clips=1)
+    # refused before anything is baked: the folder's 20 against the default's
+    with pytest.raises(ValueError, match=f"'budget': {DEFAULT_SAMPLES}, .*bake into another"):
+        run_bake(two_clips, tmp_path)
+
+
 def test_a_bake_made_before_an_option_resumes_only_with_the_option_off(two_clips, tmp_path):
     run_bake(two_clips, tmp_path, budget=20, max_clips=1)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
