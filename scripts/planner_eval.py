@@ -116,6 +116,11 @@ def main(argv: list[str] | None = None) -> int:
                    "low-passed")
     p.add_argument("--refine-memory", type=float, default=PlannerConfig().refine_offset_memory,
                    help="the second pass's offset memory")
+    p.add_argument("--refine-jerk", type=float, default=PlannerConfig().refine_jerk,
+                   help="weight of the second pass's jerk cost")
+    p.add_argument("--refine-jerk-share", type=float,
+                   default=PlannerConfig().refine_jerk_kept_share,
+                   help="share of the second pass's kept states chosen with its jerk cost")
     p.add_argument("--kept", type=int, default=PlannerConfig().kept,
                    help="states kept per segment (0: samples / 10)")
     p.add_argument("--threads", type=int, default=None)
@@ -140,6 +145,8 @@ def main(argv: list[str] | None = None) -> int:
                            refine_noise_scale=args.refine_noise,
                            refine_smooth_s=args.refine_smooth,
                            refine_offset_memory=args.refine_memory,
+                           refine_jerk=args.refine_jerk,
+                           refine_jerk_kept_share=args.refine_jerk_share,
                            kept=args.kept, threads=args.threads)
     rows = []
     for path in args.clips:

@@ -17,7 +17,8 @@ from blender_addon.core.engine import inbetween
 from blender_addon.core.errors import UserError
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
-from blender_addon.core.planner import PlannerConfig, SamplingPlanner
+from blender_addon.core.planner import PlannerConfig, PlanStats, SamplingPlanner
+from blender_addon.core.planner_cost import jerk_cost, rms_jerk_m_s3
 from blender_addon.core.reference import engine_reference
 from blender_addon.core.request import InbetweenRequest, run
 from blender_addon.core.sim import Push, SimulationBlowUp
@@ -44,6 +45,21 @@ def _plan(walk, samples=30, threads=None, seed=0, pushes=None):
                      seed=seed, pushes=pushes)
 
 
+def _planner_inputs(walk):
+    """(steps, reference qpos [steps + 1], qvel, PD base [steps]) of ``SamplingPlanner.plan``."""
+    keys, reference = walk
+    from blender_addon.core.features import reference_qpos_qvel
+    from blender_addon.core.sim import BatchSim
+
+    steps = int(round(keys.duration_s * CONTROL_HZ))
+    sim = BatchSim(default_humanoid(), 1, threads=1)
+    root, rot = reference.root_pos_m[:steps + 2], reference.local_quat_wxyz[:steps + 2]
+    qpos, qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
+    base = sim.actuators.ctrl_from_pose(rot[1:steps + 1])
+    sim.close()
+    return steps, qpos, qvel, base
+
+
 def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threads(walk_2s):
     one = _plan(walk_2s, threads=1).sim_clip
     two = _plan(walk_2s, threads=2).sim_clip
@@ -66,18 +82,8 @@ def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threa
 ])
 def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s, config,
                                                                                push_n):
-    keys, reference = walk_2s
-    humanoid = default_humanoid()
-    planner = SamplingPlanner(humanoid, config)
-    steps = int(round(keys.duration_s * CONTROL_HZ))
-    from blender_addon.core.features import reference_qpos_qvel
-    from blender_addon.core.sim import BatchSim
-
-    sim = BatchSim(humanoid, 1, threads=1)
-    root, rot = reference.root_pos_m[:steps + 2], reference.local_quat_wxyz[:steps + 2]
-    qpos, qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
-    base = sim.actuators.ctrl_from_pose(rot[1:steps + 1])
-    sim.close()
+    planner = SamplingPlanner(default_humanoid(), config)
+    steps, qpos, qvel, base = _planner_inputs(walk_2s)
     xfrc, spec = None, mujoco.mjtState.mjSTATE_CTRL
     if push_n:
         sub, chest = planner.substeps, planner.model.body("Chest").id
@@ -107,8 +113,8 @@ def test_a_second_pass_smooths_the_motion_and_is_dropped_when_it_costs_more(walk
     keys, reference = walk_2s
 
     def plan(**kwargs):
-        planner = SamplingPlanner(default_humanoid(), PlannerConfig(samples=30, key_retries=0,
-                                                                    **kwargs))
+        planner = SamplingPlanner(default_humanoid(), PlannerConfig(
+            samples=30, key_retries=0, refine_jerk=0.0, **kwargs))
         progress = []
         res = inbetween(keys, controller=planner, humanoid=default_humanoid(),
                         reference=reference, progress=progress.append)
@@ -281,3 +287,68 @@ def test_the_knee_noise_option_sets_the_knees_sampling_only():
     rest = np.ones(len(plain.sigma), dtype=bool)
     rest[knees] = False
     np.testing.assert_array_equal(plain.sigma[rest], narrow.sigma[rest])
+
+
+def test_the_jerk_cost_reads_the_third_difference_and_needs_three_steps_of_history():
+    fps, n_joints = 30.0, 22
+    t = np.arange(6)[:, None] / fps
+    rng = np.random.default_rng(0)
+    a, v, c = (rng.normal(size=(1, 3 * n_joints)) for _ in range(3))
+    smooth = a * t**2 + v * t + c  # constant acceleration: no jerk
+    assert np.allclose(jerk_cost(smooth[None, :3], smooth[None, 3:], 1.0, 100.0), 0.0, atol=1e-6)
+    j = 200.0  # m/s³ along x of every joint
+    cubic = smooth + np.tile([1.0, 0.0, 0.0], n_joints) * j * t**3 / 6
+    cost = jerk_cost(cubic[None, :3], cubic[None, 3:], 0.5, 100.0)
+    assert cost.shape == (1, 3)
+    assert np.allclose(cost, 0.5 * (j / 100.0) ** 2, rtol=1e-6)
+    assert np.allclose(jerk_cost(cubic[None, :3], cubic[None, 3:], 0.5, 400.0),
+                       0.5 * (j / 400.0) ** 2, rtol=1e-6)
+    tail = cubic[None, :3].copy()
+    tail[:, 0] = np.nan  # the first step's difference reaches before the clip's start
+    assert np.allclose(jerk_cost(tail, cubic[None, 3:], 0.5, 100.0), [[0.0, 2.0, 2.0]],
+                       rtol=1e-6)
+    assert rms_jerk_m_s3(cubic) == pytest.approx(j, rel=1e-6)
+    assert rms_jerk_m_s3(smooth) == pytest.approx(0.0, abs=1e-3)
+
+
+def test_the_jerk_cost_keeps_smoother_states_and_a_share_chosen_on_tracking_alone(walk_2s):
+    from mujoco import rollout
+
+    from blender_addon.core.planner import _Runner
+    from blender_addon.core.planner_cost import reference_readings
+
+    steps, qpos, qvel, base = _planner_inputs(walk_2s)
+    ref_q, ref_v = qpos[1:steps + 1], qvel[1:steps + 1]
+    at_key = np.zeros(steps, bool)
+
+    def second_segment(share, jerk_weight):
+        planner = SamplingPlanner(default_humanoid(), PlannerConfig(
+            samples=200, refine_jerk_kept_share=share))
+        ref = reference_readings(planner.model, ref_q, ref_v)
+        runner = _Runner(planner, rollout, base, ref, at_key, None, None, jerk=jerk_weight)
+        try:
+            root = planner._root_beam(planner.start_state(qpos[0], qvel[0]), qpos[0], qvel[0],
+                                      planner.actuators.nu)
+            first = runner.segment(root, 0, 3, 200, np.random.default_rng(0), PlanStats())
+            beam = runner._search(first, 3, 6, 200, np.random.default_rng(1), PlanStats())
+            return beam, runner.jerk_scale, first
+        finally:
+            runner.close()
+
+    plain, scale, first = second_segment(1.0, 0.0)
+    smooth, _, _ = second_segment(1.0, 2.0)
+    half, _, _ = second_segment(0.5, 2.0)
+
+    def jerk_of(beam):  # each kept state's jerk cost over the segment, at weight 1
+        return jerk_cost(first.tail[beam.parent], beam.bodies, 1.0, scale).sum(axis=1)
+
+    assert jerk_of(smooth).mean() < 0.8 * jerk_of(plain).mean()
+    # the same 200 candidates (the cost draws nothing): half kept as `smooth` keeps them, the
+    # rest as `plain` keeps them among the others
+    def ids(beam):  # a candidate is its parent and its offset
+        return np.column_stack([beam.parent, beam.offset])
+
+    k = len(half.cost) // 2
+    np.testing.assert_array_equal(ids(half)[:k], ids(smooth)[:k])
+    rest = [row for row in ids(plain) if not any(np.array_equal(row, h) for h in ids(half)[:k])]
+    np.testing.assert_array_equal(ids(half)[k:], np.array(rest)[:len(half.cost) - k])

@@ -279,7 +279,7 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
     extra = {"planner": {"samples_per_segment": planner.config.samples,
                          "kept_states": planner.config.kept_states(),
                          "refine_samples_per_segment": planner.config.refine_samples,
-                         "refined": st.refined,
+                         "refined": st.refined, "pass_costs": st.pass_costs,
                          "guide": guide.policy.name if guide is not None else None,
                          "samples": st.samples, "segments": st.segments,
                          "backtracks": st.backtracks, "redone_segments": st.redone_segments,

@@ -10,13 +10,15 @@ candidate per state runs with no offset. All candidates of a segment are one
 fell (a dead end) the search goes back ``backtrack_s`` and retries with more samples; a
 segment whose cost spikes above its recent history is redone with twice the samples; a key
 whose root the plan misses by more than ``key_tolerance_m`` is planned again from the previous
-key, the closest attempt kept. With a guide (``planner_guide.PolicyGuide``) the base is a
-policy's PD targets, computed at every control step from each candidate's own state. At the
-end the parent links are followed back from the cheapest state: the committed motion is the
-simulated states of one candidate chain, exactly what MuJoCo computed from the chosen controls
-(``PlanResult.ctrl`` replays it). Deterministic for a seed,
-and independent of the thread count (each rollout is its own simulation; only the noise is
-random, drawn here).
+key, the closest attempt kept. An optional second pass (``refine_samples``) plans the clip again
+around the first plan's offsets, low-passed, with half the noise, half of its kept states chosen
+with a cost on the joints' jerk too; it is kept unless it tracks worse. With a guide
+(``planner_guide.PolicyGuide``) the base is a policy's PD targets, computed at every control
+step from each candidate's own state. At the end the parent links are followed back from the
+cheapest state: the committed motion is the simulated states of one candidate chain, exactly
+what MuJoCo computed from the chosen controls (``PlanResult.ctrl`` replays it). Deterministic
+for a seed, and independent of the thread count (each rollout is its own simulation; only the
+noise is random, drawn here).
 No bpy or torch here.
 """
 
@@ -28,7 +30,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .planner_cost import CostWeights, Readings, StepCost, planner_xml, reference_readings
+from .planner_cost import (
+    CostWeights,
+    Readings,
+    StepCost,
+    jerk_cost,
+    planner_xml,
+    reference_readings,
+    rms_jerk_m_s3,
+)
 
 # Sampling noise (rad) per actuated joint and axis (x, y, z for balls; hinges use the first):
 # legs and trunk only, arms follow the reference. The knees' is wide enough to straighten a
@@ -41,6 +51,9 @@ NOISE_RAD: dict[str, tuple[float, float, float]] = {
     "Toes_L": (0.10, 0.0, 0.0), "Toes_R": (0.10, 0.0, 0.0),
 }  # fmt: skip
 KNEES = ("LowerLeg_L", "LowerLeg_R")
+# The jerk cost's unit is the reference's RMS jerk (walks ~70 m/s³, runs ~300), not below this
+# (a reference standing still).
+JERK_FLOOR_M_S3 = 50.0
 DEFAULT_SAMPLES = 550
 # Wall time per physics step of a planner bake on 2 cores, rollouts and cost together
 # (``python -m blender_addon bench``: 23 µs here idle, more when shared): the panel's estimate.
@@ -120,6 +133,14 @@ class PlannerConfig:
     ``refine_noise_scale``; its plan is kept unless it costs more than the first."""
     refine_smooth_s: float = 0.05
     refine_noise_scale: float = 0.5
+    refine_jerk: float = 0.5
+    """Weight of the second pass's jerk cost (``planner_cost.jerk_cost``, in units of the
+    reference's RMS jerk, so a run may be as much jerkier than a walk as its reference is),
+    which picks the candidates whose joints move smoothest; the first pass has none (there
+    it cost keys and falls: docs/training-log.md)."""
+    refine_jerk_kept_share: float = 0.5
+    """Share of the second pass's kept states chosen with its jerk cost; the rest on tracking
+    alone (all with it, the second pass met dead ends on 7 of 12 validation runs)."""
     refine_offset_memory: float = 0.0
     """``offset_memory`` of the second pass: 0.5 lowered jerk further on validation clips and
     missed keys by a little more (docs/training-log.md)."""
@@ -160,6 +181,7 @@ class PlanStats:
     segments: int = 0
     key_retries: int = 0
     refined: bool = False  # the second pass's plan was kept
+    pass_costs: list[float] = field(default_factory=list)  # each finished pass's plan, no jerk
 
 
 @dataclass
@@ -168,7 +190,8 @@ class PlanResult:
     qvel: np.ndarray  # [steps + 1, nv]
     ctrl: np.ndarray  # [steps * substeps, nu + xfrc]: the controls that reproduce it
     stats: PlanStats
-    segment_cost: np.ndarray  # [segments] the committed chain's cost of each segment
+    segment_cost: np.ndarray  # [segments] the committed chain's cost of each segment (no jerk)
+    bodies: np.ndarray  # [steps, 3J] the joints' world positions after each control step
 
 
 @dataclass
@@ -178,11 +201,14 @@ class _Beam:
     state: np.ndarray  # [B, nstate] at the segment's end
     offset: np.ndarray  # [B, nu] offset the segment ended with
     parent: np.ndarray  # [B] index into the previous beam
-    cost: np.ndarray  # [B] this segment's cost
+    cost: np.ndarray  # [B] this segment's cost, what the search ranks (jerk included)
     qpos: np.ndarray  # [B, L, nq] after each control step of the segment
     qvel: np.ndarray  # [B, L, nv]
     fallen: np.ndarray  # [B, L]
     ctrl: np.ndarray  # [B, L * substeps, ncontrol]
+    tail: np.ndarray  # [B, 3, 3J] the joints' world positions at the last 3 control steps
+    bodies: np.ndarray  # [B, L, 3J] the joints' world positions after each control step
+    track: np.ndarray  # [B] this segment's cost without the jerk
 
 
 class SamplingPlanner:
@@ -231,6 +257,15 @@ class SamplingPlanner:
         mj.mj_getState(self.model, d, out, self.spec)
         return out
 
+    def _root_beam(self, start: np.ndarray, qpos0: np.ndarray, qvel0: np.ndarray,
+                   ncontrol: int) -> _Beam:
+        """The beam every pass starts from: the start state alone, with no jerk history."""
+        nbodies = self.sensors.bodies.stop - self.sensors.bodies.start
+        return _Beam(start[None], np.zeros((1, self.actuators.nu)), np.zeros(1, int),
+                     np.zeros(1), qpos0[None, None], qvel0[None, None],
+                     np.zeros((1, 1), bool), np.zeros((1, 0, ncontrol)),
+                     np.full((1, 3, nbodies), np.nan), np.zeros((1, 0, nbodies)), np.zeros(1))
+
     def plan(self, qpos0: np.ndarray, qvel0: np.ndarray, base_ctrl: np.ndarray,
              ref_qpos: np.ndarray, ref_qvel: np.ndarray, key_steps: np.ndarray,
              xfrc: np.ndarray | None = None, seed: int = 0,
@@ -254,9 +289,7 @@ class SamplingPlanner:
             joints[np.asarray(key_steps, dtype=int)] = key_joints
         start = self.start_state(qpos0, qvel0)
         ncontrol = self.actuators.nu + (xfrc.shape[1] if xfrc is not None else 0)
-        root = _Beam(start[None], np.zeros((1, self.actuators.nu)), np.zeros(1, int),
-                     np.zeros(1), qpos0[None, None], qvel0[None, None],
-                     np.zeros((1, 1), bool), np.zeros((1, 0, ncontrol)))
+        root = self._root_beam(start, qpos0, qvel0, ncontrol)
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5A3C]))
         stats = PlanStats()
         c = self.config
@@ -275,14 +308,17 @@ class SamplingPlanner:
             smooth = _gaussian_smooth(offsets, c.refine_smooth_s * 30)
             runner = _Runner(self, rollout, base_ctrl + smooth, ref, at_key, xfrc, joints,
                              None, sigma=self.sigma * c.refine_noise_scale,
-                             memory=c.refine_offset_memory)
+                             memory=c.refine_offset_memory, jerk=c.refine_jerk)
             try:
                 again = yield from self._chain(runner, root, c.refine_samples, rng, stats,
                                                key_steps, 1.0 - share, share, give_up=True)
             finally:
                 runner.close()
             refined = None if again is None else _trace(again, ncontrol, stats)
-            # kept unless it costs more (a fall costs more than any miss)
+            # kept unless it tracks worse (a fall costs more than any miss); with the jerk in
+            # this comparison, smoothness outweighed keys missed by twice as much
+            stats.pass_costs = [round(float(p.segment_cost.sum()), 3)
+                                for p in (result, refined) if p is not None]
             if refined is not None and refined.segment_cost.sum() <= result.segment_cost.sum():
                 result, beams, stats.refined = refined, again, True
             yield 1.0
@@ -330,8 +366,13 @@ class _Runner:
 
     def __init__(self, planner: SamplingPlanner, rollout, base_ctrl, ref: Readings,
                  at_key: np.ndarray, xfrc, key_joints: np.ndarray | None, guide=None,
-                 sigma: np.ndarray | None = None, memory: float | None = None):
+                 sigma: np.ndarray | None = None, memory: float | None = None,
+                 jerk: float = 0.0):
         self.p, self.base, self.ref, self.at_key, self.xfrc = planner, base_ctrl, ref, at_key, xfrc
+        self.jerk = jerk
+        # jerk in units of the reference's own (a run's is several times a walk's)
+        self.jerk_scale = max(JERK_FLOOR_M_S3,
+                              rms_jerk_m_s3(ref.sensors[:, planner.sensors.bodies]))
         self.sigma = planner.sigma if sigma is None else sigma
         self.memory = planner.config.offset_memory if memory is None else memory
         self.guide = guide
@@ -443,6 +484,12 @@ class _Runner:
         ref = Readings(self.ref.qpos[s0:s1], self.ref.qvel[s0:s1], self.ref.sensors[s0:s1])
         joints = None if self.key_joints is None else self.key_joints[s0:s1]
         step_cost = p.cost(sim, ref, self.at_key[s0:s1], joints)
+        bodies = sensors[:, ends, p.sensors.bodies]
+        tail = np.concatenate([beam.tail[parent], bodies], axis=1)[:, -3:]
+        track = step_cost.sum(axis=1)
+        if self.jerk > 0:
+            step_cost = step_cost + jerk_cost(beam.tail[parent], bodies, self.jerk,
+                                              self.jerk_scale)
         bad = self._blew_up(state, beam.state[parent, 0])
         if bad.all():
             from .sim import SimulationBlowUp
@@ -450,10 +497,21 @@ class _Runner:
             raise SimulationBlowUp(f"the simulation blew up at t = {s0 / 30:.2f} s in every "
                                    f"one of {n} candidates; nothing was written")
         cost = np.where(bad, np.inf, step_cost.sum(axis=1))
+        track = np.where(bad, np.inf, track)
         fallen = p.cost.fallen(sim) | bad[:, None]
-        keep = np.argsort(cost, kind="stable")[:p.config.kept_states()]
+        kept = p.config.kept_states()
+        keep = np.argsort(cost, kind="stable")[:kept]
+        n_track = int(round(kept * (1.0 - p.config.refine_jerk_kept_share))) if self.jerk > 0 else 0
+        if n_track > 0:
+            # the rest of the beam chosen on tracking alone: the calmest states alone lead
+            # into dead ends
+            first = keep[:kept - n_track]
+            others = np.setdiff1d(np.arange(n), first)
+            rest = others[np.argsort(track[others], kind="stable")[:n_track]]
+            keep = np.concatenate([first, rest])
         return _Beam(state[keep, -1], new[keep], parent[keep], cost[keep], qpos[keep],
-                     qvel[keep], fallen[keep], ctrl[keep])
+                     qvel[keep], fallen[keep], ctrl[keep], tail[keep], bodies[keep],
+                     track[keep])
 
 
 class _KeyRetries:
@@ -530,15 +588,18 @@ def _gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
 def _trace(beams: list[_Beam], ncontrol: int, stats: PlanStats) -> PlanResult:
     """Follow the parent links back from the cheapest final state."""
     i = int(np.argmin(beams[-1].cost))
-    qpos, qvel, ctrl, cost = [], [], [], []
+    qpos, qvel, ctrl, cost, bodies = [], [], [], [], []
     for beam in reversed(beams[1:]):
+        bodies.append(beam.bodies[i])
         qpos.append(beam.qpos[i])
         qvel.append(beam.qvel[i])
         ctrl.append(beam.ctrl[i])
-        cost.append(float(beam.cost[i]))
+        cost.append(float(beam.track[i]))
         i = int(beam.parent[i])
     first = beams[0]
     return PlanResult(np.concatenate([first.qpos[0], *reversed(qpos)]),
                       np.concatenate([first.qvel[0], *reversed(qvel)]),
                       np.concatenate(list(reversed(ctrl))) if ctrl else np.zeros((0, ncontrol)),
-                      stats, np.array(cost[::-1]))
+                      stats, np.array(cost[::-1]),
+                      np.concatenate(list(reversed(bodies))) if bodies
+                      else np.zeros((0, first.bodies.shape[-1])))

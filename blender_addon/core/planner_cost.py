@@ -63,6 +63,7 @@ class SensorLayout:
     com: slice  # 3
     com_vel: slice  # 3
     contact: slice  # one "found" count per non-foot body
+    bodies: slice  # 3 world coordinates per skeleton joint's body, in ``JOINT_NAMES`` order
 
 
 def _non_foot_bodies() -> list[str]:
@@ -75,12 +76,14 @@ def planner_xml(humanoid: HumanoidModel) -> tuple[str, SensorLayout]:
     lines += ['  <subtreecom body="Hips"/>', '  <subtreelinvel body="Hips"/>']
     lines += [f'  <contact body1="{n}" geom2="floor" data="found" num="1"/>'
               for n in _non_foot_bodies()]
+    lines += [f'  <framepos objtype="xbody" objname="{n}"/>' for n in JOINT_NAMES]
     xml = humanoid.xml.replace("</mujoco>", "<sensor>\n" + "\n".join(lines)
                                + "\n</sensor>\n</mujoco>")
     n_ee = 3 * len(COST_EE)
+    n_contact = n_ee + 9 + len(_non_foot_bodies())
     layout = SensorLayout(slice(0, n_ee), slice(n_ee, n_ee + 3), slice(n_ee + 3, n_ee + 6),
-                          slice(n_ee + 6, n_ee + 9),
-                          slice(n_ee + 9, n_ee + 9 + len(_non_foot_bodies())))
+                          slice(n_ee + 6, n_ee + 9), slice(n_ee + 9, n_contact),
+                          slice(n_contact, n_contact + 3 * len(JOINT_NAMES)))
     return xml, layout
 
 
@@ -105,6 +108,26 @@ def reference_readings(model, qpos: np.ndarray, qvel: np.ndarray) -> Readings:
         mujoco.mj_forward(model, d)
         out[t] = d.sensordata
     return Readings(qpos, qvel, out)
+
+
+def jerk_cost(tail: np.ndarray, bodies: np.ndarray, weight: float, scale_m_s3: float,
+              fps: float = 30.0) -> np.ndarray:
+    """[n, L]: ``weight`` × the mean over joints of (|third difference| / ``scale_m_s3``)² at
+    each of the L new control steps; ``tail`` [n, 3, 3J] the three steps before (NaN where
+    there is no history: no cost), ``bodies`` [n, L, 3J] the new steps' joint positions."""
+    seq = np.concatenate([tail, bodies], axis=1)
+    d3 = np.diff(seq, n=3, axis=1)[:, -bodies.shape[1]:] * fps**3
+    d3 = d3.reshape(d3.shape[:2] + (-1, 3))
+    cost = weight * np.mean(np.sum(d3**2, axis=-1), axis=-1) / scale_m_s3**2
+    return np.nan_to_num(cost, nan=0.0)
+
+
+def rms_jerk_m_s3(bodies: np.ndarray, fps: float = 30.0) -> float:
+    """Root mean square over steps and joints of the joints' jerk; ``bodies`` [T, 3J]."""
+    if len(bodies) < 4:
+        return 0.0
+    d3 = np.diff(bodies, n=3, axis=0) * fps**3
+    return float(np.sqrt(np.mean(np.sum(d3.reshape(len(d3), -1, 3) ** 2, axis=-1))))
 
 
 class StepCost:
