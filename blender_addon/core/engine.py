@@ -280,6 +280,7 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
                          "kept_states": planner.config.kept_states(),
                          "refine_samples_per_segment": planner.config.refine_samples,
                          "refined": st.refined, "pass_costs": st.pass_costs,
+                         "pass_key_root_m": st.pass_key_root_m,
                          "guide": guide.policy.name if guide is not None else None,
                          "samples": st.samples, "segments": st.segments,
                          "backtracks": st.backtracks, "redone_segments": st.redone_segments,

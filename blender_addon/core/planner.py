@@ -182,6 +182,7 @@ class PlanStats:
     key_retries: int = 0
     refined: bool = False  # the second pass's plan was kept
     pass_costs: list[float] = field(default_factory=list)  # each finished pass's plan, no jerk
+    pass_key_root_m: list[float] = field(default_factory=list)  # and its mean root miss at keys
 
 
 @dataclass
@@ -315,15 +316,27 @@ class SamplingPlanner:
             finally:
                 runner.close()
             refined = None if again is None else _trace(again, ncontrol, stats)
-            # kept unless it tracks worse (a fall costs more than any miss); with the jerk in
-            # this comparison, smoothness outweighed keys missed by twice as much
-            stats.pass_costs = [round(float(p.segment_cost.sum()), 3)
-                                for p in (result, refined) if p is not None]
-            if refined is not None and refined.segment_cost.sum() <= result.segment_cost.sum():
+            # kept unless it tracks worse (a fall costs more than any miss) or misses the keys
+            # by more: a smoother plan that tracks as well overall can still drift off them
+            plans = [p for p in (result, refined) if p is not None]
+            stats.pass_costs = [round(float(p.segment_cost.sum()), 3) for p in plans]
+            stats.pass_key_root_m = [round(self._key_root_m(p, ref_qpos, key_steps), 4)
+                                     for p in plans]
+            if refined is not None and refined.segment_cost.sum() <= result.segment_cost.sum() \
+                    and stats.pass_key_root_m[1] <= stats.pass_key_root_m[0]:
                 result, beams, stats.refined = refined, again, True
             yield 1.0
         stats.segments = len(beams) - 1
         yield result
+
+    def _key_root_m(self, plan: PlanResult, ref_qpos: np.ndarray, key_steps) -> float:
+        """Mean distance (m) of the plan's root from the reference's at the keys."""
+        steps = np.asarray(key_steps, dtype=int)
+        if len(steps) == 0:
+            return 0.0
+        r = self.layout.qpos_adr["Hips"]
+        return float(np.linalg.norm(plan.qpos[steps + 1, r:r + 3] - ref_qpos[steps, r:r + 3],
+                                    axis=-1).mean())
 
     def _chain(self, runner, root, samples: int, rng, stats: PlanStats, key_steps,
                share: float = 1.0, done: float = 0.0, give_up: bool = False
