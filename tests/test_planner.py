@@ -126,9 +126,12 @@ def test_a_second_pass_smooths_the_motion_and_is_dropped_when_it_costs_more(walk
     one, one_stats, _ = plan()
     two, two_stats, progress = plan(refine_samples=60)
     assert two_stats["refined"] and not two.report.fell
-    # kept: it tracks no worse and misses the keys by no more than the first plan
+    # kept: it tracks no worse and misses the keys by no more than the first plan (+ 1 cm)
     assert two_stats["pass_costs"][1] <= two_stats["pass_costs"][0]
-    assert two_stats["pass_key_root_m"][1] <= two_stats["pass_key_root_m"][0]
+    assert two_stats["pass_key_root_m"][1] <= two_stats["pass_key_root_m"][0] + 0.01
+    strict, strict_stats, _ = plan(refine_samples=60, refine_key_slack_m=-1.0)  # never close enough
+    assert not strict_stats["refined"] and strict_stats["pass_costs"] == two_stats["pass_costs"]
+    np.testing.assert_array_equal(strict.sim_clip.local_quat_wxyz, one.sim_clip.local_quat_wxyz)
     assert roughness(two) < 0.8 * roughness(one)
     assert two_stats["physics_steps"] > 2 * one_stats["physics_steps"]  # both passes counted
     assert progress == sorted(progress) and progress[-1] == 1.0

@@ -141,6 +141,9 @@ class PlannerConfig:
     refine_jerk_kept_share: float = 0.5
     """Share of the second pass's kept states chosen with its jerk cost; the rest on tracking
     alone (all with it, the second pass met dead ends on 7 of 12 validation runs)."""
+    refine_key_slack_m: float = 0.01
+    """The second plan is kept only if its root misses the keys by at most this much more
+    (mean, m) than the first plan's."""
     refine_offset_memory: float = 0.0
     """``offset_memory`` of the second pass: 0.5 lowered jerk further on validation clips and
     missed keys by a little more (docs/training-log.md)."""
@@ -317,13 +320,13 @@ class SamplingPlanner:
                 runner.close()
             refined = None if again is None else _trace(again, ncontrol, stats)
             # kept unless it tracks worse (a fall costs more than any miss) or misses the keys
-            # by more: a smoother plan that tracks as well overall can still drift off them
+            # by more: a smoother plan that tracks as well overall can drift off them
             plans = [p for p in (result, refined) if p is not None]
             stats.pass_costs = [round(float(p.segment_cost.sum()), 3) for p in plans]
             stats.pass_key_root_m = [round(self._key_root_m(p, ref_qpos, key_steps), 4)
                                      for p in plans]
             if refined is not None and refined.segment_cost.sum() <= result.segment_cost.sum() \
-                    and stats.pass_key_root_m[1] <= stats.pass_key_root_m[0]:
+                    and stats.pass_key_root_m[1] <= stats.pass_key_root_m[0] + c.refine_key_slack_m:
                 result, beams, stats.refined = refined, again, True
             yield 1.0
         stats.segments = len(beams) - 1
