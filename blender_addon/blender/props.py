@@ -101,7 +101,8 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
     use_refine: BoolProperty(
         name="Smoothing pass", default=False,
         description="Plan a second time around the first plan with smoother PD targets: about "
-                    "twice the bake time, smoother motion, keys as close or closer")
+                    "twice the bake time; kept where it is smoother and hits the keys within "
+                    "1 cm or closer")
     policy_path: StringProperty(name="Policy file", subtype="FILE_PATH")
     policy_summary: StringProperty(name="Policy summary", default="")
     policy_key_interval: FloatVectorProperty(
