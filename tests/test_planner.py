@@ -345,8 +345,8 @@ def test_the_jerk_cost_keeps_smoother_states_and_a_share_chosen_on_tracking_alon
     smooth, _, _ = second_segment(1.0, 2.0)
     half, _, _ = second_segment(0.5, 2.0)
 
-    def jerk_of(beam):  # each kept state's jerk cost over the segment, at weight 1
-        return jerk_cost(first.tail[beam.parent], beam.bodies, 1.0, scale).sum(axis=1)
+    def jerk_of(beam):  # each kept state's jerk cost over the segment (its 3 steps), weight 1
+        return jerk_cost(first.tail[beam.parent], beam.tail, 1.0, scale).sum(axis=1)
 
     assert jerk_of(smooth).mean() < 0.8 * jerk_of(plain).mean()
     # the same 200 candidates (the cost draws nothing): half kept as `smooth` keeps them, the

@@ -195,7 +195,6 @@ class PlanResult:
     ctrl: np.ndarray  # [steps * substeps, nu + xfrc]: the controls that reproduce it
     stats: PlanStats
     segment_cost: np.ndarray  # [segments] the committed chain's cost of each segment (no jerk)
-    bodies: np.ndarray  # [steps, 3J] the joints' world positions after each control step
 
 
 @dataclass
@@ -211,7 +210,6 @@ class _Beam:
     fallen: np.ndarray  # [B, L]
     ctrl: np.ndarray  # [B, L * substeps, ncontrol]
     tail: np.ndarray  # [B, 3, 3J] the joints' world positions at the last 3 control steps
-    bodies: np.ndarray  # [B, L, 3J] the joints' world positions after each control step
     track: np.ndarray  # [B] this segment's cost without the jerk
 
 
@@ -268,7 +266,7 @@ class SamplingPlanner:
         return _Beam(start[None], np.zeros((1, self.actuators.nu)), np.zeros(1, int),
                      np.zeros(1), qpos0[None, None], qvel0[None, None],
                      np.zeros((1, 1), bool), np.zeros((1, 0, ncontrol)),
-                     np.full((1, 3, nbodies), np.nan), np.zeros((1, 0, nbodies)), np.zeros(1))
+                     np.full((1, 3, nbodies), np.nan), np.zeros(1))
 
     def plan(self, qpos0: np.ndarray, qvel0: np.ndarray, base_ctrl: np.ndarray,
              ref_qpos: np.ndarray, ref_qvel: np.ndarray, key_steps: np.ndarray,
@@ -526,8 +524,7 @@ class _Runner:
             rest = others[np.argsort(track[others], kind="stable")[:n_track]]
             keep = np.concatenate([first, rest])
         return _Beam(state[keep, -1], new[keep], parent[keep], cost[keep], qpos[keep],
-                     qvel[keep], fallen[keep], ctrl[keep], tail[keep], bodies[keep],
-                     track[keep])
+                     qvel[keep], fallen[keep], ctrl[keep], tail[keep], track[keep])
 
 
 class _KeyRetries:
@@ -604,9 +601,8 @@ def _gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
 def _trace(beams: list[_Beam], ncontrol: int, stats: PlanStats) -> PlanResult:
     """Follow the parent links back from the cheapest final state."""
     i = int(np.argmin(beams[-1].cost))
-    qpos, qvel, ctrl, cost, bodies = [], [], [], [], []
+    qpos, qvel, ctrl, cost = [], [], [], []
     for beam in reversed(beams[1:]):
-        bodies.append(beam.bodies[i])
         qpos.append(beam.qpos[i])
         qvel.append(beam.qvel[i])
         ctrl.append(beam.ctrl[i])
@@ -616,6 +612,4 @@ def _trace(beams: list[_Beam], ncontrol: int, stats: PlanStats) -> PlanResult:
     return PlanResult(np.concatenate([first.qpos[0], *reversed(qpos)]),
                       np.concatenate([first.qvel[0], *reversed(qvel)]),
                       np.concatenate(list(reversed(ctrl))) if ctrl else np.zeros((0, ncontrol)),
-                      stats, np.array(cost[::-1]),
-                      np.concatenate(list(reversed(bodies))) if bodies
-                      else np.zeros((0, first.bodies.shape[-1])))
+                      stats, np.array(cost[::-1]))
