@@ -317,18 +317,25 @@ class SamplingPlanner:
             finally:
                 runner.close()
             refined = None if again is None else _trace(again, ncontrol, stats)
-            # kept unless it tracks worse (a fall costs more than any miss) or misses the keys
-            # by more: a smoother plan that tracks as well overall can drift off them
-            plans = [p for p in (result, refined) if p is not None]
-            stats.pass_costs = [round(float(p.segment_cost.sum()), 3) for p in plans]
-            stats.pass_key_root_m = [round(self._key_root_m(p, ref_qpos, key_steps), 4)
-                                     for p in plans]
-            if refined is not None and refined.segment_cost.sum() <= result.segment_cost.sum() \
-                    and stats.pass_key_root_m[1] <= stats.pass_key_root_m[0] + c.refine_key_slack_m:
+            if self._keep_second(result, refined, ref_qpos, key_steps, stats):
                 result, beams, stats.refined = refined, again, True
             yield 1.0
         stats.segments = len(beams) - 1
         yield result
+
+    def _keep_second(self, first: PlanResult, second: PlanResult | None, ref_qpos: np.ndarray,
+                     key_steps, stats: PlanStats) -> bool:
+        """Whether the second plan replaces the first: not if it tracks worse (a fall costs more
+        than any miss) or misses the keys by more (a smoother plan that tracks as well overall
+        can drift off them). Records both plans' figures in ``stats``."""
+        plans = [p for p in (first, second) if p is not None]
+        stats.pass_costs = [round(float(p.segment_cost.sum()), 3) for p in plans]
+        stats.pass_key_root_m = [round(self._key_root_m(p, ref_qpos, key_steps), 4)
+                                 for p in plans]
+        return (second is not None
+                and second.segment_cost.sum() <= first.segment_cost.sum()
+                and stats.pass_key_root_m[1]
+                <= stats.pass_key_root_m[0] + self.config.refine_key_slack_m)
 
     def _key_root_m(self, plan: PlanResult, ref_qpos: np.ndarray, key_steps) -> float:
         """Mean distance (m) of the plan's root from the reference's at the keys."""
@@ -513,16 +520,8 @@ class _Runner:
         cost = np.where(bad, np.inf, step_cost.sum(axis=1))
         track = np.where(bad, np.inf, track)
         fallen = p.cost.fallen(sim) | bad[:, None]
-        kept = p.config.kept_states()
-        keep = np.argsort(cost, kind="stable")[:kept]
-        n_track = int(round(kept * (1.0 - p.config.refine_jerk_kept_share))) if self.jerk > 0 else 0
-        if n_track > 0:
-            # the rest of the beam chosen on tracking alone: the calmest states alone lead
-            # into dead ends
-            first = keep[:kept - n_track]
-            others = np.setdiff1d(np.arange(n), first)
-            rest = others[np.argsort(track[others], kind="stable")[:n_track]]
-            keep = np.concatenate([first, rest])
+        share = p.config.refine_jerk_kept_share if self.jerk > 0 else 1.0
+        keep = _select(cost, track, p.config.kept_states(), share)
         return _Beam(state[keep, -1], new[keep], parent[keep], cost[keep], qpos[keep],
                      qvel[keep], fallen[keep], ctrl[keep], tail[keep], track[keep])
 
@@ -572,6 +571,19 @@ class _KeyRetries:
         beams[start + 1:] = best[1]
         del self.best[k]
         return k + 1
+
+
+def _select(cost: np.ndarray, track: np.ndarray, kept: int, share: float) -> np.ndarray:
+    """Indices of the ``kept`` states that go on: ``share`` of them the cheapest on ``cost``,
+    the rest the cheapest on ``track`` (tracking alone) among the others; the calmest states
+    alone lead into dead ends."""
+    keep = np.argsort(cost, kind="stable")[:kept]
+    n_track = int(round(kept * (1.0 - share)))
+    if n_track <= 0:
+        return keep
+    first = keep[:kept - n_track]
+    others = np.setdiff1d(np.arange(len(cost)), first)
+    return np.concatenate([first, others[np.argsort(track[others], kind="stable")[:n_track]]])
 
 
 def _best_of(a: _Beam, b: _Beam, kept: int) -> _Beam:
