@@ -130,7 +130,8 @@ class PlannerConfig:
     refine_samples: int = 0
     """Samples per segment of a second pass (0: none) around the first plan's offsets,
     low-passed over ``refine_smooth_s`` (a Gaussian's σ), with the noise ×
-    ``refine_noise_scale``; its plan is kept unless it costs more than the first."""
+    ``refine_noise_scale``; its plan is kept unless it tracks worse than the first or misses the
+    keys by more than ``refine_key_slack_m``."""
     refine_smooth_s: float = 0.05
     refine_noise_scale: float = 0.5
     refine_jerk: float = 0.5

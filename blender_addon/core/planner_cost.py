@@ -126,8 +126,7 @@ def rms_jerk_m_s3(bodies: np.ndarray, fps: float = 30.0) -> float:
     """Root mean square over steps and joints of the joints' jerk; ``bodies`` [T, 3J]."""
     if len(bodies) < 4:
         return 0.0
-    d3 = np.diff(bodies, n=3, axis=0) * fps**3
-    return float(np.sqrt(np.mean(np.sum(d3.reshape(len(d3), -1, 3) ** 2, axis=-1))))
+    return float(np.sqrt(jerk_cost(bodies[None, :3], bodies[None, 3:], 1.0, 1.0, fps).mean()))
 
 
 class StepCost:

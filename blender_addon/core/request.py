@@ -70,8 +70,8 @@ class InbetweenRequest:
     refine: bool = False
     """The planner plans the clip a second time around its first plan's offsets, low-passed,
     with half the noise (``PlannerConfig.refine_samples`` = its samples): about twice the bake
-    time, smoother motion; the first plan is kept where the second costs more or meets a
-    dead end."""
+    time, smoother motion; the first plan is kept where the second tracks worse, misses the
+    keys by more (``PlannerConfig.refine_key_slack_m``) or meets a dead end."""
     planner_config: object | None = None
     """A whole ``planner.PlannerConfig`` (measurement scripts, the trainer's bake); None: the
     defaults. ``budget``, when given, sets its samples."""
