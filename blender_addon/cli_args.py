@@ -30,7 +30,7 @@ def parse_push(spec: str) -> Push:
 
 
 def add_controller_options(p) -> None:
-    """--controller, --policy, --budget and --refine on an argparse parser."""
+    """--controller, --policy, --budget, --refine and --restarts on an argparse parser."""
     from .core.planner import DEFAULT_SAMPLES
     from .core.request import CONTROLLERS
 
@@ -47,6 +47,9 @@ def add_controller_options(p) -> None:
     p.add_argument("--refine", action="store_true",
                    help="planner: plan a second time around the first plan, with smoother PD "
                         "targets (about twice the time; smoother motion, keys as close or closer)")
+    p.add_argument("--restarts", type=int, default=1, metavar="N",
+                   help="planner: plan the whole clip N times from consecutive seeds and keep "
+                        "the plan closest to the keys (N times the time; default 1)")
 
 
 def refuse_physics_options(args) -> None:
@@ -55,7 +58,7 @@ def refuse_physics_options(args) -> None:
         ("--push", args.push), ("--random-pushes", args.random_pushes is not None),
         ("--assist", args.assist != 0.0), ("--policy", args.policy is not None),
         ("--controller", args.controller is not None), ("--budget", args.budget is not None),
-        ("--refine", args.refine),
+        ("--refine", args.refine), ("--restarts", args.restarts != 1),
         ("--reference", args.reference is not None)) if used]
     if given:
         raise UserError(f"{', '.join(given)} only apply to --mode physics; the kinematic mode "

@@ -3,6 +3,7 @@
     python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
         [--key-retries N] [--offset-memory RHO] [--lock-feet] [--seed N] [--random-pushes SEED]
         [--refine-samples N [--refine-noise SCALE] [--refine-smooth S] [--refine-memory RHO]]
+        [--restarts N]
         [--guide [--policy FILE]]
         [--out results.json]
 
@@ -123,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="share of the second pass's kept states chosen with its jerk cost")
     p.add_argument("--kept", type=int, default=PlannerConfig().kept,
                    help="states kept per segment (0: samples / 10)")
+    p.add_argument("--restarts", type=int, default=PlannerConfig().restarts,
+                   help="whole plans per clip from consecutive seeds, the closest to the keys kept")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
@@ -147,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
                            refine_offset_memory=args.refine_memory,
                            refine_jerk=args.refine_jerk,
                            refine_jerk_kept_share=args.refine_jerk_share,
-                           kept=args.kept, threads=args.threads)
+                           kept=args.kept, restarts=args.restarts, threads=args.threads)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

@@ -50,6 +50,17 @@ def test_refine_plans_twice_and_reports_the_second_pass(clip_2s, tmp_path, capsy
     assert isinstance(planner["refined"], bool) and read_bvh(out).num_frames == 61
 
 
+def test_restarts_plan_the_clip_again_and_report_every_plan(clip_2s, tmp_path):
+    out, report = tmp_path / "o.bvh", tmp_path / "r.json"
+    assert main(["inbetween", str(clip_2s), "--out", str(out), "--report", str(report),
+                 "--budget", "20", "--restarts", "2", "--seed", "5"]) == 0
+    rep = json.loads(report.read_text())
+    plans = rep["planner"]["restarts"]
+    assert [p["seed"] for p in plans] == [5, 6] and rep["seed"] in (5, 6)
+    assert rep["planner"]["physics_steps"] == sum(p["physics_steps"] for p in plans)
+    assert read_bvh(out).num_frames == 61
+
+
 @pytest.mark.parametrize("extra, needle", [
     (["--assist", "0.5"], "the planner is fully physical"),
     (["--budget", "3"], "at least 20"),
@@ -57,6 +68,9 @@ def test_refine_plans_twice_and_reports_the_second_pass(clip_2s, tmp_path, capsy
     (["--controller", "policy", "--policy", "none"], "contradicts"),
     (["--controller", "tracker", "--refine"], "(refine) applies to the planner only"),
     (["--mode", "kinematic", "--refine"], "--refine only apply to --mode physics"),
+    (["--controller", "tracker", "--restarts", "2"], "apply to the planner only"),
+    (["--restarts", "9"], "restarts (whole plans, 1-8)"),
+    (["--mode", "kinematic", "--restarts", "2"], "--restarts only apply to --mode physics"),
 ])
 def test_options_the_planner_cannot_take_exit_2_and_write_nothing(clip_2s, tmp_path, capsys,
                                                                   extra, needle):

@@ -229,6 +229,8 @@ def test_every_candidate_blowing_up_is_a_simulation_blow_up(walk_2s):
     (dict(controller="tracker", planner_config=PlannerConfig()),
      "configuration applies to the planner only"),
     (dict(controller="teleport"), "not one of planner, policy, tracker"),
+    (dict(controller="tracker", restarts=2), "restarts .* apply to the planner only"),
+    (dict(restarts=0), "restarts .*1-8"),
 ])
 def test_a_request_the_planner_cannot_take_is_refused_before_anything_runs(walk_2s, kwargs,
                                                                            message):
@@ -358,3 +360,54 @@ def test_the_jerk_cost_keeps_smoother_states_and_a_share_chosen_on_tracking_alon
     np.testing.assert_array_equal(ids(half)[:k], ids(smooth)[:k])
     rest = [row for row in ids(plain) if not any(np.array_equal(row, h) for h in ids(half)[:k])]
     np.testing.assert_array_equal(ids(half)[k:], np.array(rest)[:len(half.cost) - k])
+
+
+def test_restarts_keep_the_plan_of_the_seed_closest_to_the_keys(walk_2s):
+    """Two whole plans from seeds 3 and 4: the result is, bit for bit, the one-plan run of the
+    seed whose poses hit the keys closer, and the report lists both plans."""
+    from blender_addon.core.metrics import key_errors
+
+    keys, reference = walk_2s
+
+    def plan(seed, restarts=1):
+        config = PlannerConfig(samples=30, key_retries=0, restarts=restarts)
+        return inbetween(keys, controller=SamplingPlanner(default_humanoid(), config),
+                         humanoid=default_humanoid(), reference=reference, seed=seed)
+
+    singles = [plan(3), plan(4)]
+    misses = [float(np.mean(key_errors(r.clip, keys)["key_mpjpe_m"][1:])) for r in singles]
+    assert misses[0] != misses[1]  # two seeds, two plans
+    both = plan(3, restarts=2)
+    kept = int(np.argmin(misses))
+    np.testing.assert_array_equal(both.sim_qpos, singles[kept].sim_qpos)
+    report = both.report.to_dict()
+    planner = report["planner"]
+    assert report["seed"] == 3 + kept and planner["restart_kept"] == kept
+    assert [r["seed"] for r in planner["restarts"]] == [3, 4]
+    assert [r["key_mpjpe_m"] for r in planner["restarts"]] == pytest.approx(misses, abs=1e-5)
+    steps = [r.report.to_dict()["planner"]["physics_steps"] for r in singles]
+    assert planner["physics_steps"] == sum(steps)  # the bake's whole cost
+
+
+def test_a_fall_loses_to_any_standing_plan_whatever_its_key_error(walk_2s, monkeypatch):
+    """A plan that fell is never kept over one that stood, even if its poses at the keys were
+    closer (a fall at the last key can still land near it)."""
+    from blender_addon.core import engine
+
+    keys, reference = walk_2s
+    config = PlannerConfig(samples=30, key_retries=0, restarts=2, max_backtracks=0)
+    planner = SamplingPlanner(default_humanoid(), config)
+    real = engine._planned
+
+    def first_falls(run, planner, seed):
+        motion = yield from real(run, planner, seed)
+        if seed == 0:
+            motion.fall_times_s.append(1.0)  # as if this plan had fallen
+        return motion
+
+    monkeypatch.setattr(engine, "_planned", first_falls)
+    result = inbetween(keys, controller=planner, humanoid=default_humanoid(),
+                       reference=reference, seed=0)
+    planner_report = result.report.to_dict()["planner"]
+    assert [r["fell"] for r in planner_report["restarts"]] == [True, False]
+    assert planner_report["restart_kept"] == 1 and not result.report.fell

@@ -71,6 +71,8 @@ class BakeOptions:
     """The planner's samples per 0.1 s segment; None: its default."""
     refine: bool = False
     """The planner's second, smoothing pass (``InbetweenRequest.refine``)."""
+    restarts: int = 1
+    """The planner's whole plans, the closest to the keys kept (``InbetweenRequest.restarts``)."""
     seed: int = 0
     """Engine seed (added to the random-push seed)."""
     pushes: tuple[PushSpec, ...] = ()
@@ -173,6 +175,7 @@ def physics_request(options: BakeOptions, keys, key_frames: np.ndarray, fps: flo
         keys, controller=controller, policy_file=policy, reference=options.reference,
         kinematic_model_file=kinematic, assist=float(options.assist), pushes=pushes,
         random_pushes=random, seed=options.seed, budget=options.budget, refine=options.refine,
+        restarts=options.restarts,
         out_fps=float(CONTROL_HZ), key_frames=tuple(float(f) for f in key_frames),
         frame_rate=fps)
 

@@ -199,7 +199,8 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
 
             layout.prop(settings, "budget")
             layout.prop(settings, "use_refine")
-            passes = 2 if settings.use_refine else 1
+            layout.prop(settings, "restarts")
+            passes = (2 if settings.use_refine else 1) * settings.restarts
             layout.label(text=f"about {estimated_seconds(settings.budget, 10.0, passes):.0f} s "
                               "per 10 s of motion (2 cores)", icon="TIME")
         row = layout.row(align=True)

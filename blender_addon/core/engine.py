@@ -24,6 +24,7 @@ from .errors import UserError
 from .features import features_from_datas, reference_qpos_qvel
 from .humanoid import HumanoidModel, build_humanoid
 from .kinematics import forward_kinematics, qpos_to_pose
+from .metrics import key_errors
 from .motion import Motion
 from .observation import observe
 from .reference import slerp_reference
@@ -178,12 +179,53 @@ def run_inbetween(keys: Motion, controller: Controller | None = None,
         schedule += random_pushes(push_seed(random_push_seed, seed), duration)
     run = _set_up(keys, controller, humanoid, reference, schedule, min_hips_fraction)
     try:
-        drive = _planned(run, controller, seed) if planned else _stepped(run, controller, assist)
-        motion = yield from drive
+        if planned:
+            result = yield from _best_plan(keys, run, controller, seed, key_frames, out_fps,
+                                           t_start)
+        else:
+            motion = yield from _stepped(run, controller, assist)
+            result = _result(keys, run, motion, controller.name, seed, assist, key_frames,
+                             out_fps, time.perf_counter() - t_start)
     finally:
         run.sim.close()
-    yield _result(keys, run, motion, controller.name, seed, assist, key_frames, out_fps,
-                  time.perf_counter() - t_start)
+    yield result
+
+
+def _best_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps: float,
+               t_start: float) -> Iterator[float]:
+    """Plan ``planner.config.restarts`` times, from seeds ``seed``, ``seed + 1``, ...; returns
+    the result whose poses are closest to the keys (key MPJPE, as the results page measures
+    it), a fall always losing. Its report carries that plan's seed, every plan's figures and
+    the physics steps of all of them."""
+    n = max(1, int(getattr(planner.config, "restarts", 1)))
+    best, tried = None, []
+    for k in range(n):
+        motion = yield from _share_of_progress(_planned(run, planner, seed + k), k, n)
+        res = _result(keys, run, motion, planner.name, seed + k, 0.0, key_frames, out_fps,
+                      time.perf_counter() - t_start)
+        miss = float(np.mean(key_errors(res.clip, keys)["key_mpjpe_m"][1:])) \
+            if keys.num_frames > 1 else 0.0
+        tried.append({"seed": seed + k, "fell": res.report.fell, "key_mpjpe_m": round(miss, 5),
+                      "physics_steps": motion.extra["planner"]["physics_steps"]})
+        if best is None or (res.report.fell, miss) < best[0]:
+            best = ((res.report.fell, miss), res, k)
+    _, res, kept = best
+    res.report.wall_time_s = time.perf_counter() - t_start
+    if n > 1:
+        res.report.extra["planner"].update(
+            restarts=tried, restart_kept=kept,
+            physics_steps=sum(t["physics_steps"] for t in tried))
+    return res
+
+
+def _share_of_progress(gen: Iterator, k: int, n: int) -> Iterator[float]:
+    """Yield ``gen``'s progress as the k-th of n equal shares; return what it returns."""
+    while True:
+        try:
+            item = next(gen)
+        except StopIteration as stop:
+            return stop.value
+        yield (k + item) / n
 
 
 def _stepped(run: _Run, controller, assist: float) -> Iterator[float]:

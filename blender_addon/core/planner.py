@@ -148,6 +148,11 @@ class PlannerConfig:
     refine_offset_memory: float = 0.0
     """``offset_memory`` of the second pass: 0.5 lowered jerk further on validation clips and
     missed keys by a little more (docs/training-log.md)."""
+    restarts: int = 1
+    """Whole plans made from the seeds seed, seed + 1, ...; the one whose poses hit the keys
+    closest is kept (a fall always loses; ``engine``). The search is chaotic: two seeds of one
+    clip often differ 2× in key error, so the better of two costs twice the time and misses the
+    keys by less than a second pass does (docs/results.md)."""
     threads: int | None = None
     """Rollout threads; None: every core."""
     weights: CostWeights = field(default_factory=CostWeights)

@@ -25,6 +25,7 @@ CONTROLLERS = ("planner", "policy", "tracker")
 """planner: the sampling planner (fully physical, the default); policy: the ONNX policy (fast);
 tracker: PD servos on the reference (no learning, no balance: a baseline)."""
 MIN_BUDGET = 20
+MAX_RESTARTS = 8  # whole plans per bake: each costs a plan's time
 
 
 def check_assist(controller: str, assist: float) -> None:
@@ -72,9 +73,13 @@ class InbetweenRequest:
     with half the noise (``PlannerConfig.refine_samples`` = its samples): about twice the bake
     time, smoother motion; the first plan is kept where the second tracks worse, misses the
     keys by more (``PlannerConfig.refine_key_slack_m``) or meets a dead end."""
+    restarts: int = 1
+    """The planner plans the whole clip this many times from consecutive seeds and keeps the
+    plan that hits the keys closest (``PlannerConfig.restarts``): that many times the bake
+    time."""
     planner_config: object | None = None
     """A whole ``planner.PlannerConfig`` (measurement scripts, the trainer's bake); None: the
-    defaults. ``budget``, when given, sets its samples."""
+    defaults. ``budget``, ``refine`` and ``restarts``, when given, set its fields."""
     guide: bool = False
     """The planner's base corrected by the policy (``policy_file``, or the bundled one) from
     each candidate's state (``core.planner_guide``)."""
@@ -96,6 +101,10 @@ class InbetweenRequest:
         if self.refine and self.controller != "planner":
             raise UserError(f"a second pass (refine) applies to the planner only, not the "
                             f"{self.controller}")
+        if self.restarts != 1 and (self.controller != "planner" or not 1 <= self.restarts
+                                   <= MAX_RESTARTS):
+            raise UserError(f"restarts (whole plans, 1-{MAX_RESTARTS}) apply to the planner "
+                            f"only, got {self.restarts} for the {self.controller}")
         if self.reference not in (None, "slerp", "kinematic"):
             raise UserError(f"reference {self.reference!r} is not one of slerp, kinematic")
         if self.planner_config is not None and self.controller != "planner":
@@ -131,11 +140,12 @@ class Plan:
 
 def load_controller(controller: str, policy_file: str | None = None,
                     budget: int | None = None, planner_config=None, guide: bool = False,
-                    refine: bool = False):
+                    refine: bool = False, restarts: int = 1):
     """(controller, humanoid, PolicySpec or None) for one of ``CONTROLLERS`` (raises
     PolicyError); the panel's policy check calls it too, so it checks what a bake would run.
     ``guide``: the planner's base is corrected by the policy at ``policy_file``; ``refine``:
-    the planner makes a second pass with its samples."""
+    the planner makes a second pass with its samples; ``restarts`` > 1: that many whole
+    plans."""
     from .controllers import KeyTracker
     from .defaults import default_humanoid
 
@@ -150,6 +160,7 @@ def load_controller(controller: str, policy_file: str | None = None,
         config = planner_config or PlannerConfig()
         config = config if budget is None else replace(config, samples=int(budget))
         config = replace(config, refine_samples=config.samples) if refine else config
+        config = replace(config, restarts=int(restarts)) if restarts != 1 else config
         guide_policy = load_policy(policy_file, humanoid) if guide else None
         return SamplingPlanner(humanoid, config, guide_policy), humanoid, None
     policy = load_policy(policy_file, humanoid)
@@ -204,7 +215,8 @@ def prepare(request: InbetweenRequest) -> Plan:
     request.check()
     controller, humanoid, spec = load_controller(request.controller, request.policy_file,
                                                  request.budget, request.planner_config,
-                                                 request.guide, request.refine)
+                                                 request.guide, request.refine,
+                                                 request.restarts)
     kind = request.reference or ref.preferred_reference(controller)
     warnings: list[str] = []
     reference = None

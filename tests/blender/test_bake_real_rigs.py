@@ -152,3 +152,34 @@ def test_the_smoothing_pass_is_a_planner_choice_that_doubles_the_expected_time()
     assert expected_s() == pytest.approx(2 * one, abs=1) and props.bake_options(s).refine
     s.policy_mode = "TRACKER"  # the other controllers make one pass
     assert not props.bake_options(s).refine
+
+
+def test_more_plans_are_a_planner_choice_that_multiplies_the_expected_time():
+    obj = bandai_rig(30)
+    s = obj.physics_inbetween
+
+    def expected_s() -> float:
+        line = [t for t in draw(panel.PIB_PT_policy).texts() if t.startswith("about ")]
+        return float(line[0].split()[1])
+
+    assert ("prop", "restarts", False) in draw(panel.PIB_PT_policy).log
+    one = expected_s()
+    assert props.bake_options(s).restarts == 1
+    s.restarts = 3
+    assert expected_s() == pytest.approx(3 * one, abs=1) and props.bake_options(s).restarts == 3
+    request = props.bake_options(s)
+    s.policy_mode = "TRACKER"  # the other controllers plan nothing
+    assert props.bake_options(s).restarts == 1 and request.restarts == 3
+
+
+def test_the_report_names_which_of_several_plans_was_kept():
+    from blender_addon.blender.report_text import planner_line
+
+    planner = {"samples_per_segment": 40, "kept_states": 4, "backtracks": 0, "key_retries": 1,
+               "physics_steps": 2_000_000, "restart_kept": 1,
+               "restarts": [{"seed": 0, "fell": False, "key_mpjpe_m": 0.2},
+                            {"seed": 1, "fell": False, "key_mpjpe_m": 0.1}]}
+    line = planner_line({"planner": planner})
+    assert "2 plans (plan 2 kept: closest to the keys)" in line
+    assert "2 plans" not in planner_line({"planner": {k: v for k, v in planner.items()
+                                                      if k != "restarts"}})
