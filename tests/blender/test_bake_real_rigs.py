@@ -137,19 +137,21 @@ def test_a_planner_bake_reports_its_search_and_a_cancel_changes_nothing():
     assert any(t.startswith("planner: 40 samples, 4 kept") for t in texts)
 
 
+def _expected_s() -> float:
+    """The panel's expected bake time (s) for the active rig's settings."""
+    line = [t for t in draw(panel.PIB_PT_policy).texts() if t.startswith("about ")]
+    return float(line[0].split()[1])
+
+
 def test_the_smoothing_pass_is_a_planner_choice_that_doubles_the_expected_time():
     obj = bandai_rig(30)
     s = obj.physics_inbetween
 
-    def expected_s() -> float:
-        line = [t for t in draw(panel.PIB_PT_policy).texts() if t.startswith("about ")]
-        return float(line[0].split()[1])
-
     assert ("prop", "use_refine", False) in draw(panel.PIB_PT_policy).log
-    one = expected_s()
+    one = _expected_s()
     assert not props.bake_options(s).refine
     s.use_refine = True
-    assert expected_s() == pytest.approx(2 * one, abs=1) and props.bake_options(s).refine
+    assert _expected_s() == pytest.approx(2 * one, abs=1) and props.bake_options(s).refine
     s.policy_mode = "TRACKER"  # the other controllers make one pass
     assert not props.bake_options(s).refine
 
@@ -158,15 +160,11 @@ def test_more_plans_are_a_planner_choice_that_multiplies_the_expected_time():
     obj = bandai_rig(30)
     s = obj.physics_inbetween
 
-    def expected_s() -> float:
-        line = [t for t in draw(panel.PIB_PT_policy).texts() if t.startswith("about ")]
-        return float(line[0].split()[1])
-
     assert ("prop", "restarts", False) in draw(panel.PIB_PT_policy).log
-    one = expected_s()
+    one = _expected_s()
     assert props.bake_options(s).restarts == 1
     s.restarts = 3
-    assert expected_s() == pytest.approx(3 * one, abs=1) and props.bake_options(s).restarts == 3
+    assert _expected_s() == pytest.approx(3 * one, abs=1) and props.bake_options(s).restarts == 3
     request = props.bake_options(s)
     s.policy_mode = "TRACKER"  # the other controllers plan nothing
     assert props.bake_options(s).restarts == 1 and request.restarts == 3
