@@ -47,9 +47,10 @@ def add_controller_options(p) -> None:
     p.add_argument("--refine", action="store_true",
                    help="planner: plan a second time around the first plan, with smoother PD "
                         "targets (about twice the time; smoother motion, keys as close or closer)")
-    p.add_argument("--restarts", type=int, default=1, metavar="N",
-                   help="planner: plan the whole clip N times from consecutive seeds and keep "
-                        "the plan closest to the keys (N times the time; default 1)")
+    p.add_argument("--restarts", type=int, default=None, metavar="N",
+                   help="planner: whole plans at most, from consecutive seeds: another is made "
+                        "while the best so far fell or misses the keys by more than 10 cm, and "
+                        "the one closest to the keys is kept (default 2; 1: one plan)")
 
 
 def refuse_physics_options(args) -> None:
@@ -58,7 +59,7 @@ def refuse_physics_options(args) -> None:
         ("--push", args.push), ("--random-pushes", args.random_pushes is not None),
         ("--assist", args.assist != 0.0), ("--policy", args.policy is not None),
         ("--controller", args.controller is not None), ("--budget", args.budget is not None),
-        ("--refine", args.refine), ("--restarts", args.restarts != 1),
+        ("--refine", args.refine), ("--restarts", args.restarts is not None),
         ("--reference", args.reference is not None)) if used]
     if given:
         raise UserError(f"{', '.join(given)} only apply to --mode physics; the kinematic mode "

@@ -3,7 +3,7 @@
     python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
         [--key-retries N] [--offset-memory RHO] [--lock-feet] [--seed N] [--random-pushes SEED]
         [--refine-samples N [--refine-noise SCALE] [--refine-smooth S] [--refine-memory RHO]]
-        [--restarts N]
+        [--restarts N] [--restart-above M]
         [--guide [--policy FILE]]
         [--out results.json]
 
@@ -125,7 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--kept", type=int, default=PlannerConfig().kept,
                    help="states kept per segment (0: samples / 10)")
     p.add_argument("--restarts", type=int, default=PlannerConfig().restarts,
-                   help="whole plans per clip from consecutive seeds, the closest to the keys kept")
+                   help="whole plans per clip at most, from consecutive seeds, the closest to "
+                        "the keys kept")
+    p.add_argument("--restart-above", type=float, default=PlannerConfig().restart_above_m,
+                   help="key MPJPE (m) a plan must miss by for another to be made (0: always)")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
@@ -150,7 +153,8 @@ def main(argv: list[str] | None = None) -> int:
                            refine_offset_memory=args.refine_memory,
                            refine_jerk=args.refine_jerk,
                            refine_jerk_kept_share=args.refine_jerk_share,
-                           kept=args.kept, restarts=args.restarts, threads=args.threads)
+                           kept=args.kept, restarts=args.restarts,
+                           restart_above_m=args.restart_above, threads=args.threads)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

@@ -50,13 +50,19 @@ def test_refine_plans_twice_and_reports_the_second_pass(clip_2s, tmp_path, capsy
     assert isinstance(planner["refined"], bool) and read_bvh(out).num_frames == 61
 
 
-def test_restarts_plan_the_clip_again_and_report_every_plan(clip_2s, tmp_path):
+def test_restarts_plan_again_while_the_keys_are_missed_and_report_every_plan(clip_2s, tmp_path):
     out, report = tmp_path / "o.bvh", tmp_path / "r.json"
     assert main(["inbetween", str(clip_2s), "--out", str(out), "--report", str(report),
-                 "--budget", "20", "--restarts", "2", "--seed", "5"]) == 0
+                 "--budget", "20", "--restarts", "3", "--seed", "3"]) == 0
     rep = json.loads(report.read_text())
     plans = rep["planner"]["restarts"]
-    assert [p["seed"] for p in plans] == [5, 6] and rep["seed"] in (5, 6)
+    # at 20 samples seed 3 misses these keys by more than 10 cm and seed 4 does not: two plans
+    assert [p["seed"] for p in plans] == [3, 4] and plans[1]["key_mpjpe_m"] <= 0.10
+    # another plan only after plans that fell or missed by more than 10 cm
+    assert all(p["fell"] or p["key_mpjpe_m"] > 0.10 for p in plans[:-1])
+    kept = rep["planner"]["restart_kept"]
+    assert rep["seed"] == plans[kept]["seed"]
+    assert plans[kept] == min(plans, key=lambda p: (p["fell"], p["key_mpjpe_m"]))
     assert rep["planner"]["physics_steps"] == sum(p["physics_steps"] for p in plans)
     assert read_bvh(out).num_frames == 61
 
@@ -136,7 +142,7 @@ def test_bench_reports_the_planner_beside_the_raw_rollout_rate(capsys):
     planner_us = figures["planner_us_per_physics_step"]
     assert raw_us > 0 and planner_us > 0
     assert figures["planner_share_of_rollout_rate"] == pytest.approx(raw_us / planner_us, rel=0.02)
-    assert figures["planner_motion_s"] == 2.0
+    assert figures["planner_motion_s"] == 2.0 and figures["planner_plans"] >= 1
     assert figures["seconds_to_parse_demo_bvh"] > 0
     assert figures["seconds_to_inbetween_10s_clip_kinematic"] > 0
     # A second budget in the same sitting carries its samples in its figures' names.

@@ -24,6 +24,11 @@ from blender_addon.core.request import InbetweenRequest, run
 from blender_addon.core.sim import Push, SimulationBlowUp
 
 
+def _one_plan(**kwargs) -> PlannerConfig:
+    """One whole plan: these tests look inside a plan (restarts have tests of their own)."""
+    return PlannerConfig(restarts=1, **kwargs)
+
+
 def _keys(seconds: int):
     clip = load_bvh_clip(BANDAI_10S).clip  # a held-out style (elderly) in the style split
     n = seconds * 30 + 1
@@ -40,7 +45,8 @@ def walk_2s():
 
 def _plan(walk, samples=30, threads=None, seed=0, pushes=None):
     keys, reference = walk
-    planner = SamplingPlanner(default_humanoid(), PlannerConfig(samples=samples, threads=threads))
+    planner = SamplingPlanner(default_humanoid(),
+                              _one_plan(samples=samples, threads=threads))
     return inbetween(keys, controller=planner, humanoid=default_humanoid(), reference=reference,
                      seed=seed, pushes=pushes)
 
@@ -70,15 +76,15 @@ def test_the_planner_is_deterministic_per_seed_and_the_same_on_one_and_two_threa
 
 
 @pytest.mark.parametrize("config, push_n", [
-    (PlannerConfig(samples=30, key_retries=0), 0.0),
-    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0), 0.0),
+    (_one_plan(samples=30, key_retries=0), 0.0),
+    (_one_plan(samples=30, key_retries=2, key_tolerance_m=0.0), 0.0),
     # every key missed "far" too: 1 + 2 replans each
-    (PlannerConfig(samples=30, key_retries=1, key_tolerance_m=0.0, key_far_m=0.0,
+    (_one_plan(samples=30, key_retries=1, key_tolerance_m=0.0, key_far_m=0.0,
                    key_far_retries=2), 0.0),
-    (PlannerConfig(samples=30, key_retries=2, key_tolerance_m=0.0), 900.0),  # and dead ends
-    (PlannerConfig(samples=30, key_retries=0, contact_timeconst_s=0.0085), 0.0),
-    (PlannerConfig(samples=30, key_retries=0, refine_samples=30), 0.0),  # a second pass
-    (PlannerConfig(samples=30, key_retries=0, refine_samples=30), 900.0),
+    (_one_plan(samples=30, key_retries=2, key_tolerance_m=0.0), 900.0),  # and dead ends
+    (_one_plan(samples=30, key_retries=0, contact_timeconst_s=0.0085), 0.0),
+    (_one_plan(samples=30, key_retries=0, refine_samples=30), 0.0),  # a second pass
+    (_one_plan(samples=30, key_retries=0, refine_samples=30), 900.0),
 ])
 def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls(walk_2s, config,
                                                                                push_n):
@@ -113,7 +119,7 @@ def test_a_second_pass_smooths_the_motion_and_is_dropped_when_it_costs_more(walk
     keys, reference = walk_2s
 
     def plan(**kwargs):
-        planner = SamplingPlanner(default_humanoid(), PlannerConfig(
+        planner = SamplingPlanner(default_humanoid(), _one_plan(
             samples=30, key_retries=0, refine_jerk=0.0, **kwargs))
         progress = []
         res = inbetween(keys, controller=planner, humanoid=default_humanoid(),
@@ -145,7 +151,7 @@ def test_the_second_pass_offset_memory_acts_in_the_second_pass_only(walk_2s):
     keys, reference = walk_2s
 
     def plan(**kwargs):
-        planner = SamplingPlanner(default_humanoid(), PlannerConfig(samples=30, key_retries=0,
+        planner = SamplingPlanner(default_humanoid(), _one_plan(samples=30, key_retries=0,
                                                                     **kwargs))
         res = inbetween(keys, controller=planner, humanoid=default_humanoid(),
                         reference=reference)
@@ -163,7 +169,7 @@ def test_stiffer_contacts_let_the_feet_sink_less_into_the_floor(walk_2s):
     keys, reference = walk_2s
     depth = []
     for timeconst_s in (0.015, 0.0085):
-        config = PlannerConfig(samples=30, key_retries=0, contact_timeconst_s=timeconst_s)
+        config = _one_plan(samples=30, key_retries=0, contact_timeconst_s=timeconst_s)
         planner = SamplingPlanner(default_humanoid(), config)
         assert np.all(planner.model.geom_solref[:, 0] == timeconst_s)
         res = inbetween(keys, controller=planner, humanoid=default_humanoid(),
@@ -177,7 +183,7 @@ def test_replanning_missed_keys_brings_the_root_closer_to_them(walk_2s):
     keys, reference = walk_2s
 
     def key_root_m(**kwargs):
-        planner = SamplingPlanner(default_humanoid(), PlannerConfig(samples=30, **kwargs))
+        planner = SamplingPlanner(default_humanoid(), _one_plan(samples=30, **kwargs))
         report = inbetween(keys, controller=planner, humanoid=default_humanoid(),
                            reference=reference).report.to_dict()
         return report["mean_key_root_error_m"], report["planner"]["key_retries"]
@@ -246,7 +252,7 @@ def test_the_request_plans_by_default_on_the_learned_reference(walk_2s):
     assert report["planner"]["samples_per_segment"] == 30
     assert report["planner"]["kept_states"] == 3
     *_, tuned = run(InbetweenRequest(walk_2s[0], budget=30,
-                                     planner_config=PlannerConfig(samples=99, key_retries=0)))
+                                     planner_config=_one_plan(samples=99, key_retries=0)))
     assert tuned.report.to_dict()["planner"]["samples_per_segment"] == 30  # the budget wins
     assert tuned.report.to_dict()["planner"]["key_retries"] == 0
     costs = report["planner"]["cost_per_key"]
@@ -259,7 +265,7 @@ def test_a_partial_key_aims_only_at_the_joints_it_sets(walk_2s):
     from blender_addon.core.skeleton import JOINT_INDEX
 
     _, reference = walk_2s
-    planner = SamplingPlanner(default_humanoid(), PlannerConfig(samples=30))
+    planner = SamplingPlanner(default_humanoid(), _one_plan(samples=30))
     qpos, qvel = reference_qpos_qvel(planner.model, planner.layout, reference.root_pos_m[:3],
                                      reference.local_quat_wxyz[:3], CONTROL_HZ)
     ref = reference_readings(planner.model, qpos, qvel)
@@ -285,8 +291,8 @@ def test_a_partial_key_aims_only_at_the_joints_it_sets(walk_2s):
 
 def test_the_knee_noise_option_sets_the_knees_sampling_only():
     humanoid = default_humanoid()
-    plain = SamplingPlanner(humanoid, PlannerConfig(samples=30))
-    narrow = SamplingPlanner(humanoid, PlannerConfig(samples=30, knee_noise_rad=0.15))
+    plain = SamplingPlanner(humanoid, _one_plan(samples=30))
+    narrow = SamplingPlanner(humanoid, _one_plan(samples=30, knee_noise_rad=0.15))
     knees = [first for name, first in zip(plain.actuators.joints, plain.actuators.first)
              if name in ("LowerLeg_L", "LowerLeg_R")]
     assert len(knees) == 2
@@ -369,8 +375,9 @@ def test_restarts_keep_the_plan_of_the_seed_closest_to_the_keys(walk_2s):
 
     keys, reference = walk_2s
 
-    def plan(seed, restarts=1):
-        config = PlannerConfig(samples=30, key_retries=0, restarts=restarts)
+    def plan(seed, restarts=1, restart_above_m=0.0):
+        config = PlannerConfig(samples=30, key_retries=0, restarts=restarts,
+                               restart_above_m=restart_above_m)
         return inbetween(keys, controller=SamplingPlanner(default_humanoid(), config),
                          humanoid=default_humanoid(), reference=reference, seed=seed)
 
@@ -387,6 +394,12 @@ def test_restarts_keep_the_plan_of_the_seed_closest_to_the_keys(walk_2s):
     assert [r["key_mpjpe_m"] for r in planner["restarts"]] == pytest.approx(misses, abs=1e-5)
     steps = [r.report.to_dict()["planner"]["physics_steps"] for r in singles]
     assert planner["physics_steps"] == sum(steps)  # the bake's whole cost
+    # a first plan within reach of the keys is kept alone
+    near = plan(3, restarts=2, restart_above_m=misses[0] + 1e-6)
+    np.testing.assert_array_equal(near.sim_qpos, singles[0].sim_qpos)
+    assert "restarts" not in near.report.to_dict()["planner"]
+    far = plan(3, restarts=2, restart_above_m=misses[0] - 1e-6)
+    assert len(far.report.to_dict()["planner"]["restarts"]) == 2
 
 
 def test_a_fall_loses_to_any_standing_plan_whatever_its_key_error(walk_2s, monkeypatch):
@@ -395,7 +408,8 @@ def test_a_fall_loses_to_any_standing_plan_whatever_its_key_error(walk_2s, monke
     from blender_addon.core import engine
 
     keys, reference = walk_2s
-    config = PlannerConfig(samples=30, key_retries=0, restarts=2, max_backtracks=0)
+    config = PlannerConfig(samples=30, key_retries=0, restarts=2, restart_above_m=0.0,
+                           max_backtracks=0)
     planner = SamplingPlanner(default_humanoid(), config)
     real = engine._planned
 

@@ -20,6 +20,9 @@ from pathlib import Path
 import numpy as np
 
 MANIFEST = "manifest.json"
+# One plan per clip: a bake is one seed's plan, whatever its key error (the teacher data
+# records what the planner made, and a second plan would double the bake where it misses)
+BAKE_RESTARTS = 1
 
 
 def _file_hash(path: Path) -> str:
@@ -49,7 +52,7 @@ def bake_clip(name: str, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
     clip = Motion.at_rate(root_pos_m, local_quat_wxyz, 30.0, default_humanoid().skeleton, name)
     keys = keys_every(clip, interval_s)
     t0 = time.perf_counter()
-    config = PlannerConfig(samples=budget, lock_feet=lock_feet)
+    config = PlannerConfig(samples=budget, lock_feet=lock_feet, restarts=BAKE_RESTARTS)
     *_, result = run(InbetweenRequest(keys, planner_config=config, seed=seed,
                                       kinematic_model_file=kinematic_file))
     rep = result.report.to_dict()
@@ -98,7 +101,7 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
     manifest = read_manifest(out)
     humanoid = default_humanoid()
     budget = DEFAULT_SAMPLES if budget is None else budget
-    config = PlannerConfig(samples=budget, lock_feet=lock_feet)
+    config = PlannerConfig(samples=budget, lock_feet=lock_feet, restarts=BAKE_RESTARTS)
     made_with = {"humanoid_hash": humanoid.model_hash, "budget": budget,
                  "seed": seed, "interval_s": list(interval_s),
                  "kinematic_hash": _file_hash(Path(kinematic_file or DEFAULT_KINEMATIC_FILE)),
@@ -110,7 +113,9 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
         raise ValueError(f"{out} holds a bake whose manifest does not record the planner's "
                          "sampling noise (made before it was recorded), so it cannot be "
                          "checked against today's planner: bake into another folder")
-    # a planner option added after a bake was made is off by default, as the bake was made
+    # a planner option added after a bake was made is off by default, as the bake was made;
+    # bakes made before restarts existed planned each clip once
+    before["planner"].setdefault("restarts", 1)
     defaults = _planner_record(PlannerConfig())
     for k, v in defaults.items():
         before["planner"].setdefault(k, v)

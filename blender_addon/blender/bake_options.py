@@ -71,8 +71,8 @@ class BakeOptions:
     """The planner's samples per 0.1 s segment; None: its default."""
     refine: bool = False
     """The planner's second, smoothing pass (``InbetweenRequest.refine``)."""
-    restarts: int = 1
-    """The planner's whole plans, the closest to the keys kept (``InbetweenRequest.restarts``)."""
+    restarts: int | None = None
+    """The planner's whole plans at most (``InbetweenRequest.restarts``); None: its default."""
     seed: int = 0
     """Engine seed (added to the random-push seed)."""
     pushes: tuple[PushSpec, ...] = ()

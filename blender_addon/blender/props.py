@@ -17,7 +17,7 @@ from bpy.props import (
     StringProperty,
 )  # fmt: skip
 
-from ..core.planner import DEFAULT_SAMPLES
+from ..core.planner import DEFAULT_SAMPLES, PlannerConfig
 from ..core.request import MAX_RESTARTS, MIN_BUDGET
 from ..core.skeleton import JOINT_NAMES
 from .bake_options import (
@@ -104,9 +104,10 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
                     "twice the bake time; kept where it is smoother and hits the keys within "
                     "1 cm or closer")
     restarts: IntProperty(
-        name="Plans", default=1, min=1, max=MAX_RESTARTS,
-        description="Plan the whole clip this many times from consecutive seeds and keep the "
-                    "plan that hits the keys closest: that many times the bake time")
+        name="Plans", default=PlannerConfig().restarts, min=1, max=MAX_RESTARTS,
+        description="Whole plans at most: another is made, from the next seed, while the best "
+                    "so far fell or misses the keys by more than 10 cm; the one closest to the "
+                    "keys is kept. Each costs a plan's time")
     policy_path: StringProperty(name="Policy file", subtype="FILE_PATH")
     policy_summary: StringProperty(name="Policy summary", default="")
     policy_key_interval: FloatVectorProperty(
@@ -192,7 +193,7 @@ def bake_options(settings) -> BakeOptions:
     return BakeOptions(controller=controller, policy=policy, seed=settings.seed, pushes=pushes,
                        budget=settings.budget if controller == "planner" else None,
                        refine=settings.use_refine and controller == "planner",
-                       restarts=settings.restarts if controller == "planner" else 1,
+                       restarts=settings.restarts if controller == "planner" else None,
                        random_pushes=random, frame_range=frame_range,
                        in_place=settings.use_in_place, bones=mapping_dict(settings),
                        onto=ONTO_DEFORM if settings.onto == "DEFORM" else ONTO_CONTROLS,

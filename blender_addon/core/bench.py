@@ -167,7 +167,9 @@ def _planner_figures_once(motion_s: float, budget: int | None) -> dict:
                 rollout_us_per_step(stats["samples_per_segment"], 1), 2),
             "planner_share_of_rollout_rate": round(raw / us, 3),
             "planner_backtracks": stats["backtracks"],
-            "planner_key_retries": stats["key_retries"], "planner_motion_s": keys.duration_s}
+            "planner_key_retries": stats["key_retries"],
+            "planner_plans": len(stats.get("restarts", ())) or 1,  # more where one missed
+            "planner_motion_s": keys.duration_s}
 
 
 def run_bench(seconds: float = 2.0, planner_s: float = 10.0,

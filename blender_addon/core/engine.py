@@ -193,11 +193,13 @@ def run_inbetween(keys: Motion, controller: Controller | None = None,
 
 def _best_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps: float,
                t_start: float) -> Iterator[float]:
-    """Plan ``planner.config.restarts`` times, from seeds ``seed``, ``seed + 1``, ...; returns
-    the result whose poses are closest to the keys (key MPJPE, as the results page measures
-    it), a fall always losing. Its report carries that plan's seed, every plan's figures and
-    the physics steps of all of them."""
+    """Plan up to ``planner.config.restarts`` times, from seeds ``seed``, ``seed + 1``, ...,
+    until a plan stands within ``restart_above_m`` of the keys; returns the result whose poses
+    are closest to the keys (key MPJPE, as the results page measures it), a fall always
+    losing. Its report carries that plan's seed, every plan's figures and the physics steps of
+    all of them."""
     n = max(1, int(getattr(planner.config, "restarts", 1)))
+    good_enough_m = float(getattr(planner.config, "restart_above_m", 0.0))
     best, tried = None, []
     for k in range(n):
         motion = yield from _share_of_progress(_planned(run, planner, seed + k), k, n)
@@ -209,9 +211,11 @@ def _best_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps:
                       "physics_steps": motion.extra["planner"]["physics_steps"]})
         if best is None or (res.report.fell, miss) < best[0]:
             best = ((res.report.fell, miss), res, k)
+        if best[0] <= (False, good_enough_m):
+            break
     _, res, kept = best
     res.report.wall_time_s = time.perf_counter() - t_start
-    if n > 1:
+    if len(tried) > 1:
         res.report.extra["planner"].update(
             restarts=tried, restart_kept=kept,
             physics_steps=sum(t["physics_steps"] for t in tried))

@@ -148,11 +148,14 @@ class PlannerConfig:
     refine_offset_memory: float = 0.0
     """``offset_memory`` of the second pass: 0.5 lowered jerk further on validation clips and
     missed keys by a little more (docs/training-log.md)."""
-    restarts: int = 1
-    """Whole plans made from the seeds seed, seed + 1, ...; the one whose poses hit the keys
-    closest is kept (a fall always loses; ``engine``). The search is chaotic: two seeds of one
-    clip often differ 2× in key error, so the better of two costs twice the time and misses the
-    keys by less than a second pass does (docs/results.md)."""
+    restarts: int = 2
+    """Whole plans at most, from the seeds seed, seed + 1, ...: another is made while the best
+    so far fell or misses the keys by more than ``restart_above_m`` (key MPJPE); the one whose
+    poses hit the keys closest is kept, a fall always losing (``engine``). The search is
+    chaotic: two seeds of one clip often differ 2× in key error, so a second plan where the
+    first missed buys more than a second pass does (docs/results.md)."""
+    restart_above_m: float = 0.10
+    """Key MPJPE (m) a plan must miss by for another to be made (0: always ``restarts``)."""
     threads: int | None = None
     """Rollout threads; None: every core."""
     weights: CostWeights = field(default_factory=CostWeights)

@@ -73,10 +73,11 @@ class InbetweenRequest:
     with half the noise (``PlannerConfig.refine_samples`` = its samples): about twice the bake
     time, smoother motion; the first plan is kept where the second tracks worse, misses the
     keys by more (``PlannerConfig.refine_key_slack_m``) or meets a dead end."""
-    restarts: int = 1
-    """The planner plans the whole clip this many times from consecutive seeds and keeps the
-    plan that hits the keys closest (``PlannerConfig.restarts``): that many times the bake
-    time."""
+    restarts: int | None = None
+    """The planner's whole plans at most (``PlannerConfig.restarts``; None: its default, 2):
+    another is made while the best so far fell or misses the keys by more than
+    ``PlannerConfig.restart_above_m``; the one closest to the keys is kept. Each costs a
+    plan's time."""
     planner_config: object | None = None
     """A whole ``planner.PlannerConfig`` (measurement scripts, the trainer's bake); None: the
     defaults. ``budget``, ``refine`` and ``restarts``, when given, set its fields."""
@@ -101,8 +102,8 @@ class InbetweenRequest:
         if self.refine and self.controller != "planner":
             raise UserError(f"a second pass (refine) applies to the planner only, not the "
                             f"{self.controller}")
-        if self.restarts != 1 and (self.controller != "planner" or not 1 <= self.restarts
-                                   <= MAX_RESTARTS):
+        if self.restarts is not None and (self.controller != "planner"
+                                          or not 1 <= self.restarts <= MAX_RESTARTS):
             raise UserError(f"restarts (whole plans, 1-{MAX_RESTARTS}) apply to the planner "
                             f"only, got {self.restarts} for the {self.controller}")
         if self.reference not in (None, "slerp", "kinematic"):
@@ -140,12 +141,12 @@ class Plan:
 
 def load_controller(controller: str, policy_file: str | None = None,
                     budget: int | None = None, planner_config=None, guide: bool = False,
-                    refine: bool = False, restarts: int = 1):
+                    refine: bool = False, restarts: int | None = None):
     """(controller, humanoid, PolicySpec or None) for one of ``CONTROLLERS`` (raises
     PolicyError); the panel's policy check calls it too, so it checks what a bake would run.
     ``guide``: the planner's base is corrected by the policy at ``policy_file``; ``refine``:
-    the planner makes a second pass with its samples; ``restarts`` > 1: that many whole
-    plans."""
+    the planner makes a second pass with its samples; ``restarts``: its whole plans at most
+    (None: the config's)."""
     from .controllers import KeyTracker
     from .defaults import default_humanoid
 
@@ -160,7 +161,7 @@ def load_controller(controller: str, policy_file: str | None = None,
         config = planner_config or PlannerConfig()
         config = config if budget is None else replace(config, samples=int(budget))
         config = replace(config, refine_samples=config.samples) if refine else config
-        config = replace(config, restarts=int(restarts)) if restarts != 1 else config
+        config = config if restarts is None else replace(config, restarts=int(restarts))
         guide_policy = load_policy(policy_file, humanoid) if guide else None
         return SamplingPlanner(humanoid, config, guide_policy), humanoid, None
     policy = load_policy(policy_file, humanoid)

@@ -18,6 +18,7 @@ from blender_addon.blender.rig_read import armature_rest, pose_samples
 from blender_addon.core.clip import load_bvh_clip
 from blender_addon.core.engine import Cancelled
 from blender_addon.core.keyframes import keys_every
+from blender_addon.core.planner import PlannerConfig
 from blender_addon.core.retarget import rotation_error_deg
 from blender_addon.core.skeleton import JOINT_INDEX
 
@@ -156,18 +157,24 @@ def test_the_smoothing_pass_is_a_planner_choice_that_doubles_the_expected_time()
     assert not props.bake_options(s).refine
 
 
-def test_more_plans_are_a_planner_choice_that_multiplies_the_expected_time():
+def test_plans_are_a_planner_choice_and_the_panel_says_what_they_may_cost():
     obj = bandai_rig(30)
     s = obj.physics_inbetween
 
+    def texts() -> list[str]:
+        return draw(panel.PIB_PT_policy).texts()
+
     assert ("prop", "restarts", False) in draw(panel.PIB_PT_policy).log
+    assert s.restarts == PlannerConfig().restarts == 2 and props.bake_options(s).restarts == 2
+    assert "up to 2× where a plan misses its keys" in texts()
     one = _expected_s()
-    assert props.bake_options(s).restarts == 1
+    s.restarts = 1
+    assert _expected_s() == one and not any(t.startswith("up to") for t in texts())
     s.restarts = 3
-    assert _expected_s() == pytest.approx(3 * one, abs=1) and props.bake_options(s).restarts == 3
-    request = props.bake_options(s)
+    assert "up to 3× where a plan misses its keys" in texts()
+    assert props.bake_options(s).restarts == 3
     s.policy_mode = "TRACKER"  # the other controllers plan nothing
-    assert props.bake_options(s).restarts == 1 and request.restarts == 3
+    assert props.bake_options(s).restarts is None
 
 
 def test_the_report_names_which_of_several_plans_was_kept():
