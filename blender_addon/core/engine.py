@@ -198,8 +198,8 @@ def _best_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps:
     are closest to the keys (key MPJPE, as the results page measures it), a fall always
     losing. Its report carries that plan's seed, every plan's figures and the physics steps of
     all of them."""
-    n = max(1, int(getattr(planner.config, "restarts", 1)))
-    good_enough_m = float(getattr(planner.config, "restart_above_m", 0.0))
+    n = max(1, planner.config.restarts)
+    good_enough_m = planner.config.restart_above_m
     best, tried = None, []
     for k in range(n):
         motion = yield from _share_of_progress(_planned(run, planner, seed + k), k, n)
