@@ -131,6 +131,7 @@ def options_from_args(args: argparse.Namespace, settings=None):
         _, bones = preset_from_json(args.mapping.read_text(), args.mapping.name)
     return BakeOptions(controller=controller, policy=policy, budget=args.budget,
                        refine=args.refine, restarts=args.restarts,
+                       fall_restarts=args.fall_restarts,
                        seed=args.seed, pushes=tuple(pushes),
                        random_pushes=parse_random(args.random_pushes)
                        if args.random_pushes else None,

@@ -30,7 +30,8 @@ def parse_push(spec: str) -> Push:
 
 
 def add_controller_options(p) -> None:
-    """--controller, --policy, --budget, --refine and --restarts on an argparse parser."""
+    """--controller, --policy, --budget, --refine, --restarts and --fall-restarts on an argparse
+    parser."""
     from .core.planner import DEFAULT_SAMPLES
     from .core.request import CONTROLLERS
 
@@ -51,6 +52,9 @@ def add_controller_options(p) -> None:
                    help="planner: whole plans at most, from consecutive seeds: another is made "
                         "while the best so far fell or misses the keys by more than 10 cm, and "
                         "the one closest to the keys is kept (default 2; 1: one plan)")
+    p.add_argument("--fall-restarts", type=int, default=None, metavar="N",
+                   help="planner: further whole plans, beyond --restarts, while every plan so "
+                        "far fell (default 2; 0: none)")
 
 
 def refuse_physics_options(args) -> None:
@@ -60,6 +64,7 @@ def refuse_physics_options(args) -> None:
         ("--assist", args.assist != 0.0), ("--policy", args.policy is not None),
         ("--controller", args.controller is not None), ("--budget", args.budget is not None),
         ("--refine", args.refine), ("--restarts", args.restarts is not None),
+        ("--fall-restarts", args.fall_restarts is not None),
         ("--reference", args.reference is not None)) if used]
     if given:
         raise UserError(f"{', '.join(given)} only apply to --mode physics; the kinematic mode "

@@ -3,7 +3,7 @@
     python scripts/planner_eval.py CLIP.bvh ... [--samples 400] [--noise 1.0] [--seconds S]
         [--key-retries N] [--offset-memory RHO] [--lock-feet] [--seed N] [--random-pushes SEED]
         [--refine-samples N [--refine-noise SCALE] [--refine-smooth S] [--refine-memory RHO]]
-        [--restarts N] [--restart-above M]
+        [--restarts N] [--restart-above M] [--fall-restarts N]
         [--guide [--policy FILE]]
         [--out results.json]
 
@@ -129,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
                         "the keys kept")
     p.add_argument("--restart-above", type=float, default=PlannerConfig().restart_above_m,
                    help="key MPJPE (m) a plan must miss by for another to be made (0: always)")
+    p.add_argument("--fall-restarts", type=int, default=PlannerConfig().fall_restarts,
+                   help="further whole plans, beyond --restarts, while every plan fell")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
@@ -154,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
                            refine_jerk=args.refine_jerk,
                            refine_jerk_kept_share=args.refine_jerk_share,
                            kept=args.kept, restarts=args.restarts,
-                           restart_above_m=args.restart_above, threads=args.threads)
+                           restart_above_m=args.restart_above,
+                           fall_restarts=args.fall_restarts, threads=args.threads)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

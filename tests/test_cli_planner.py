@@ -77,6 +77,10 @@ def test_restarts_plan_again_while_the_keys_are_missed_and_report_every_plan(cli
     (["--controller", "tracker", "--restarts", "2"], "apply to the planner only"),
     (["--restarts", "9"], "restarts (whole plans, 1-8)"),
     (["--mode", "kinematic", "--restarts", "2"], "--restarts only apply to --mode physics"),
+    (["--controller", "tracker", "--fall-restarts", "1"], "after falls, 0-8) apply to the planner"),
+    (["--fall-restarts", "-1"], "whole plans after falls, 0-8"),
+    (["--mode", "kinematic", "--fall-restarts", "0"],
+     "--fall-restarts only apply to --mode physics"),
 ])
 def test_options_the_planner_cannot_take_exit_2_and_write_nothing(clip_2s, tmp_path, capsys,
                                                                   extra, needle):

@@ -26,7 +26,7 @@ from blender_addon.core.sim import Push, SimulationBlowUp
 
 def _one_plan(**kwargs) -> PlannerConfig:
     """One whole plan: these tests look inside a plan (restarts have tests of their own)."""
-    return PlannerConfig(restarts=1, **kwargs)
+    return PlannerConfig(restarts=1, fall_restarts=0, **kwargs)
 
 
 def _keys(seconds: int):
@@ -237,6 +237,8 @@ def test_every_candidate_blowing_up_is_a_simulation_blow_up(walk_2s):
     (dict(controller="teleport"), "not one of planner, policy, tracker"),
     (dict(controller="tracker", restarts=2), "restarts .* apply to the planner only"),
     (dict(restarts=0), "restarts .*1-8"),
+    (dict(controller="tracker", fall_restarts=1), "fall restarts .* apply to the planner only"),
+    (dict(fall_restarts=9), "fall restarts .*0-8"),
 ])
 def test_a_request_the_planner_cannot_take_is_refused_before_anything_runs(walk_2s, kwargs,
                                                                            message):
@@ -425,3 +427,30 @@ def test_a_fall_loses_to_any_standing_plan_whatever_its_key_error(walk_2s, monke
     planner_report = result.report.to_dict()["planner"]
     assert [r["fell"] for r in planner_report["restarts"]] == [True, False]
     assert planner_report["restart_kept"] == 1 and not result.report.fell
+
+
+@pytest.mark.parametrize("fall_restarts, seeds", [(2, [0, 1, 2]), (1, [0, 1]), (0, [0])])
+def test_plans_after_falls_go_on_while_every_plan_fell(walk_2s, monkeypatch, fall_restarts,
+                                                       seeds):
+    """With one plan for misses, plans that fall are planned again from the next seed, up to
+    ``fall_restarts`` more; the first that stands ends it, whatever its key error."""
+    from blender_addon.core import engine
+
+    keys, reference = walk_2s
+    config = PlannerConfig(samples=30, key_retries=0, restarts=1, restart_above_m=0.0,
+                           fall_restarts=fall_restarts, max_backtracks=0)
+    real = engine._planned
+
+    def seeds_0_and_1_fall(run, planner, seed):
+        motion = yield from real(run, planner, seed)
+        if seed < 2:
+            motion.fall_times_s.append(1.0)  # as if this plan had fallen
+        return motion
+
+    monkeypatch.setattr(engine, "_planned", seeds_0_and_1_fall)
+    result = inbetween(keys, controller=SamplingPlanner(default_humanoid(), config),
+                       humanoid=default_humanoid(), reference=reference, seed=0)
+    report = result.report.to_dict()
+    tried = report["planner"].get("restarts", [{"seed": 0, "fell": True}])
+    assert [r["seed"] for r in tried] == seeds
+    assert result.report.fell == (seeds[-1] < 2) and report["seed"] == seeds[-1]

@@ -52,7 +52,8 @@ def bake_clip(name: str, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
     clip = Motion.at_rate(root_pos_m, local_quat_wxyz, 30.0, default_humanoid().skeleton, name)
     keys = keys_every(clip, interval_s)
     t0 = time.perf_counter()
-    config = PlannerConfig(samples=budget, lock_feet=lock_feet, restarts=BAKE_RESTARTS)
+    config = PlannerConfig(samples=budget, lock_feet=lock_feet, restarts=BAKE_RESTARTS,
+                           fall_restarts=0)
     *_, result = run(InbetweenRequest(keys, planner_config=config, seed=seed,
                                       kinematic_model_file=kinematic_file))
     rep = result.report.to_dict()
@@ -101,7 +102,8 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
     manifest = read_manifest(out)
     humanoid = default_humanoid()
     budget = DEFAULT_SAMPLES if budget is None else budget
-    config = PlannerConfig(samples=budget, lock_feet=lock_feet, restarts=BAKE_RESTARTS)
+    config = PlannerConfig(samples=budget, lock_feet=lock_feet, restarts=BAKE_RESTARTS,
+                           fall_restarts=0)
     made_with = {"humanoid_hash": humanoid.model_hash, "budget": budget,
                  "seed": seed, "interval_s": list(interval_s),
                  "kinematic_hash": _file_hash(Path(kinematic_file or DEFAULT_KINEMATIC_FILE)),
@@ -116,6 +118,7 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
     # a planner option added after a bake was made is off by default, as the bake was made;
     # bakes made before restarts existed planned each clip once
     before["planner"].setdefault("restarts", 1)
+    before["planner"].setdefault("fall_restarts", 0)
     defaults = _planner_record(PlannerConfig())
     for k, v in defaults.items():
         before["planner"].setdefault(k, v)

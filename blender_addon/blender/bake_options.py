@@ -73,6 +73,8 @@ class BakeOptions:
     """The planner's second, smoothing pass (``InbetweenRequest.refine``)."""
     restarts: int | None = None
     """The planner's whole plans at most (``InbetweenRequest.restarts``); None: its default."""
+    fall_restarts: int | None = None
+    """The planner's further plans while they fall (``InbetweenRequest.fall_restarts``)."""
     seed: int = 0
     """Engine seed (added to the random-push seed)."""
     pushes: tuple[PushSpec, ...] = ()
@@ -175,7 +177,7 @@ def physics_request(options: BakeOptions, keys, key_frames: np.ndarray, fps: flo
         keys, controller=controller, policy_file=policy, reference=options.reference,
         kinematic_model_file=kinematic, assist=float(options.assist), pushes=pushes,
         random_pushes=random, seed=options.seed, budget=options.budget, refine=options.refine,
-        restarts=options.restarts,
+        restarts=options.restarts, fall_restarts=options.fall_restarts,
         out_fps=float(CONTROL_HZ), key_frames=tuple(float(f) for f in key_frames),
         frame_rate=fps)
 

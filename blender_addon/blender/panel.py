@@ -200,11 +200,15 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
             layout.prop(settings, "budget")
             layout.prop(settings, "use_refine")
             layout.prop(settings, "restarts")
+            layout.prop(settings, "fall_restarts")
             passes = 2 if settings.use_refine else 1
             layout.label(text=f"about {estimated_seconds(settings.budget, 10.0, passes):.0f} s "
                               "per 10 s of motion (2 cores)", icon="TIME")
             if settings.restarts > 1:
                 layout.label(text=f"up to {settings.restarts}× where a plan misses its keys")
+            if settings.fall_restarts > 0:
+                layout.label(text=f"up to {settings.restarts + settings.fall_restarts}× where "
+                                  "the plans fall")
         row = layout.row(align=True)
         row.label(text=settings.policy_summary or "not checked yet")
         row.operator("physics_inbetween.check_policy", text="", icon="CHECKMARK")

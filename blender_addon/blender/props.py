@@ -108,6 +108,11 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
         description="Whole plans at most: another is made, from the next seed, while the best "
                     "so far fell or misses the keys by more than 10 cm; the one closest to the "
                     "keys is kept. Each costs a plan's time")
+    fall_restarts: IntProperty(
+        name="Plans after falls", default=PlannerConfig().fall_restarts, min=0,
+        max=MAX_RESTARTS,
+        description="Further whole plans, beyond Plans, while every plan so far fell: a bake "
+                    "that falls is of no use, and another seed often stands")
     policy_path: StringProperty(name="Policy file", subtype="FILE_PATH")
     policy_summary: StringProperty(name="Policy summary", default="")
     policy_key_interval: FloatVectorProperty(
@@ -194,6 +199,7 @@ def bake_options(settings) -> BakeOptions:
                        budget=settings.budget if controller == "planner" else None,
                        refine=settings.use_refine and controller == "planner",
                        restarts=settings.restarts if controller == "planner" else None,
+                       fall_restarts=settings.fall_restarts if controller == "planner" else None,
                        random_pushes=random, frame_range=frame_range,
                        in_place=settings.use_in_place, bones=mapping_dict(settings),
                        onto=ONTO_DEFORM if settings.onto == "DEFORM" else ONTO_CONTROLS,

@@ -194,15 +194,17 @@ def run_inbetween(keys: Motion, controller: Controller | None = None,
 def _best_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps: float,
                t_start: float) -> Iterator[float]:
     """Plan up to ``planner.config.restarts`` times, from seeds ``seed``, ``seed + 1``, ...,
-    until a plan stands within ``restart_above_m`` of the keys; returns the result whose poses
-    are closest to the keys (key MPJPE, as the results page measures it), a fall always
-    losing. Its report carries that plan's seed, every plan's figures and the physics steps of
-    all of them."""
+    until a plan stands within ``restart_above_m`` of the keys, and up to ``fall_restarts``
+    times more while every plan fell; returns the result whose poses are closest to the keys
+    (key MPJPE, as the results page measures it), a fall always losing. Its report carries
+    that plan's seed, every plan's figures and the physics steps of all of them."""
     n = max(1, planner.config.restarts)
+    n_falling = n + max(0, planner.config.fall_restarts)
     good_enough_m = planner.config.restart_above_m
     best, tried = None, []
-    for k in range(n):
-        motion = yield from _share_of_progress(_planned(run, planner, seed + k), k, n)
+    for k in range(n_falling):
+        # a plan after falls redoes the last share of the bar: it was not foreseen
+        motion = yield from _share_of_progress(_planned(run, planner, seed + k), min(k, n - 1), n)
         res = _result(keys, run, motion, planner.name, seed + k, 0.0, key_frames, out_fps,
                       time.perf_counter() - t_start)
         miss = float(np.mean(key_errors(res.clip, keys)["key_mpjpe_m"][1:])) \
@@ -211,7 +213,7 @@ def _best_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps:
                       "physics_steps": motion.extra["planner"]["physics_steps"]})
         if best is None or (res.report.fell, miss) < best[0]:
             best = ((res.report.fell, miss), res, k)
-        if best[0] <= (False, good_enough_m):
+        if best[0] <= (False, good_enough_m) or (k + 1 >= n and not best[0][0]):
             break
     _, res, kept = best
     res.report.wall_time_s = time.perf_counter() - t_start

@@ -156,6 +156,9 @@ class PlannerConfig:
     first missed buys more than a second pass does (docs/results.md)."""
     restart_above_m: float = 0.10
     """Key MPJPE (m) a plan must miss by for another to be made (0: always ``restarts``)."""
+    fall_restarts: int = 2
+    """Further whole plans, beyond ``restarts``, while every plan so far fell: a bake that
+    falls is of no use, and another seed often stands (docs/results.md). 0: none."""
     threads: int | None = None
     """Rollout threads; None: every core."""
     weights: CostWeights = field(default_factory=CostWeights)

@@ -78,9 +78,13 @@ class InbetweenRequest:
     another is made while the best so far fell or misses the keys by more than
     ``PlannerConfig.restart_above_m``; the one closest to the keys is kept. Each costs a
     plan's time."""
+    fall_restarts: int | None = None
+    """The planner's further whole plans while every plan fell (``PlannerConfig.fall_restarts``;
+    None: its default, 2; 0: none)."""
     planner_config: object | None = None
     """A whole ``planner.PlannerConfig`` (measurement scripts, the trainer's bake); None: the
-    defaults. ``budget``, ``refine`` and ``restarts``, when given, set its fields."""
+    defaults. ``budget``, ``refine``, ``restarts`` and ``fall_restarts``, when given, set its
+    fields."""
     guide: bool = False
     """The planner's base corrected by the policy (``policy_file``, or the bundled one) from
     each candidate's state (``core.planner_guide``)."""
@@ -106,6 +110,11 @@ class InbetweenRequest:
                                           or not 1 <= self.restarts <= MAX_RESTARTS):
             raise UserError(f"restarts (whole plans, 1-{MAX_RESTARTS}) apply to the planner "
                             f"only, got {self.restarts} for the {self.controller}")
+        if self.fall_restarts is not None and (self.controller != "planner"
+                                               or not 0 <= self.fall_restarts <= MAX_RESTARTS):
+            raise UserError(f"fall restarts (whole plans after falls, 0-{MAX_RESTARTS}) apply "
+                            f"to the planner only, got {self.fall_restarts} for the "
+                            f"{self.controller}")
         if self.reference not in (None, "slerp", "kinematic"):
             raise UserError(f"reference {self.reference!r} is not one of slerp, kinematic")
         if self.planner_config is not None and self.controller != "planner":
@@ -141,12 +150,13 @@ class Plan:
 
 def load_controller(controller: str, policy_file: str | None = None,
                     budget: int | None = None, planner_config=None, guide: bool = False,
-                    refine: bool = False, restarts: int | None = None):
+                    refine: bool = False, restarts: int | None = None,
+                    fall_restarts: int | None = None):
     """(controller, humanoid, PolicySpec or None) for one of ``CONTROLLERS`` (raises
     PolicyError); the panel's policy check calls it too, so it checks what a bake would run.
     ``guide``: the planner's base is corrected by the policy at ``policy_file``; ``refine``:
-    the planner makes a second pass with its samples; ``restarts``: its whole plans at most
-    (None: the config's)."""
+    the planner makes a second pass with its samples; ``restarts``: its whole plans at most,
+    ``fall_restarts``: its further plans while they fall (None: the config's)."""
     from .controllers import KeyTracker
     from .defaults import default_humanoid
 
@@ -162,6 +172,8 @@ def load_controller(controller: str, policy_file: str | None = None,
         config = config if budget is None else replace(config, samples=int(budget))
         config = replace(config, refine_samples=config.samples) if refine else config
         config = config if restarts is None else replace(config, restarts=int(restarts))
+        config = config if fall_restarts is None else replace(config,
+                                                              fall_restarts=int(fall_restarts))
         guide_policy = load_policy(policy_file, humanoid) if guide else None
         return SamplingPlanner(humanoid, config, guide_policy), humanoid, None
     policy = load_policy(policy_file, humanoid)
@@ -217,7 +229,7 @@ def prepare(request: InbetweenRequest) -> Plan:
     controller, humanoid, spec = load_controller(request.controller, request.policy_file,
                                                  request.budget, request.planner_config,
                                                  request.guide, request.refine,
-                                                 request.restarts)
+                                                 request.restarts, request.fall_restarts)
     kind = request.reference or ref.preferred_reference(controller)
     warnings: list[str] = []
     reference = None

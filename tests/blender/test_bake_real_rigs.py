@@ -164,17 +164,22 @@ def test_plans_are_a_planner_choice_and_the_panel_says_what_they_may_cost():
     def texts() -> list[str]:
         return draw(panel.PIB_PT_policy).texts()
 
-    assert ("prop", "restarts", False) in draw(panel.PIB_PT_policy).log
+    log = draw(panel.PIB_PT_policy).log
+    assert ("prop", "restarts", False) in log and ("prop", "fall_restarts", False) in log
     assert s.restarts == PlannerConfig().restarts == 2 and props.bake_options(s).restarts == 2
+    assert s.fall_restarts == PlannerConfig().fall_restarts == 2
+    assert props.bake_options(s).fall_restarts == 2
     assert "up to 2× where a plan misses its keys" in texts()
+    assert "up to 4× where the plans fall" in texts()
     one = _expected_s()
-    s.restarts = 1
+    s.restarts, s.fall_restarts = 1, 0
     assert _expected_s() == one and not any(t.startswith("up to") for t in texts())
-    s.restarts = 3
+    s.restarts, s.fall_restarts = 3, 1
     assert "up to 3× where a plan misses its keys" in texts()
-    assert props.bake_options(s).restarts == 3
+    assert "up to 4× where the plans fall" in texts()
+    assert props.bake_options(s).restarts == 3 and props.bake_options(s).fall_restarts == 1
     s.policy_mode = "TRACKER"  # the other controllers plan nothing
-    assert props.bake_options(s).restarts is None
+    assert props.bake_options(s).restarts is None and props.bake_options(s).fall_restarts is None
 
 
 def test_the_report_names_which_of_several_plans_was_kept():

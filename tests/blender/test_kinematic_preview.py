@@ -144,6 +144,8 @@ def test_batch_kinematic_mode_bakes_prints_and_records_the_model_time(tmp_path, 
     (["--mode", "kinematic", "--policy", "none"], "--policy only apply to --mode physics"),
     (["--mode", "kinematic", "--refine"], "--refine only apply to --mode physics"),
     (["--mode", "kinematic", "--restarts", "2"], "--restarts only apply to --mode physics"),
+    (["--mode", "kinematic", "--fall-restarts", "1"],
+     "--fall-restarts only apply to --mode physics"),
     (["--kinematic-model", str(TINY_KINEMATIC)], "--kinematic-model only applies to --mode "
      "kinematic"),
     (["--mode", "kinematic", "--kinematic-model", "nowhere.onnx"], "nowhere.onnx does not "

@@ -30,6 +30,7 @@ SETS = {  # name: (seed 0, seed 1)
     "heldout_styles_pushes": ("heldout_styles_pushes.json",
                               "seed1/heldout_styles_pushes_under_seed0_pushes.json"),
     "validation": ("validation550/validation_seed0.json", "validation550/validation_seed1.json"),
+    "validation_ds1": ("validation_ds1/seed0.json", "validation_ds1/seed1.json"),
 }
 RULES = {"always": 0.0, "above_10cm": 0.10}
 
