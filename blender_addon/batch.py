@@ -2,10 +2,10 @@
 
     blender --background SCENE.blend --python blender_addon/batch.py -- --armature NAME \\
         --out OUT.blend [--mode physics|kinematic] [--controller planner|policy|tracker] \\
-        [--policy FILE|none] [--budget SAMPLES] [--refine] [--restarts N] [--assist A] \\
-        [--push SPEC ...] [--random-pushes SPEC] [--seed N] [--reference slerp|kinematic] \\
-        [--kinematic-model FILE] [--in-place] [--rig PRESET] [--mapping PRESET.json] \\
-        [--report R.json]
+        [--policy FILE|none] [--budget SAMPLES] [--refine] [--restarts N] [--fall-restarts N] \\
+        [--assist A] [--push SPEC ...] [--random-pushes SPEC] [--seed N] \\
+        [--reference slerp|kinematic] [--kinematic-model FILE] [--in-place] [--rig PRESET] \\
+        [--mapping PRESET.json] [--report R.json]
     python blender_addon/batch.py SCENE.blend --armature NAME --out OUT.blend ...  (bpy module)
 
 Exit code 0 on success; 2 with a one-line message on bad input (no such file or armature, an

@@ -21,7 +21,8 @@ import numpy as np
 
 MANIFEST = "manifest.json"
 # One plan per clip: a bake is one seed's plan, whatever its key error (the teacher data
-# records what the planner made, and a second plan would double the bake where it misses)
+# records what the planner made, and a second plan would double the bake where it misses;
+# a baked fall is cut off by the trainer's reference, so no plans after falls either)
 BAKE_RESTARTS = 1
 
 
