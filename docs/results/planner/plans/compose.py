@@ -1,13 +1,16 @@
-"""Whole plans per clip under two rules, composed from the single-seed runs.
+"""Whole plans per clip under four rules, composed from the single-seed runs.
 
 Run from the repository root: python docs/results/planner/plans/compose.py
 Each plan is its seed's single-seed run bit for bit (``tests/test_planner.py``), so the option's
 row is the kept plan's row, with the physics steps and wall time of every plan made:
 
-- ``default/``: the default, ``--restarts 2 --fall-restarts 2``: a second plan where the first
-  fell or misses the keys by more than 10 cm, then further plans while every plan fell;
-- ``restarts3/``: ``--restarts 3 --fall-restarts 0``: a third plan where the best of two fell
-  or misses by more than 10 cm.
+- ``plans/default/``: the default, ``--restarts 2 --fall-restarts 2``: a second plan where the
+  first fell or misses the keys by more than 10 cm, then further plans while every plan fell;
+- ``plans/restarts3/``: ``--restarts 3 --fall-restarts 0``: a third plan where the best of two
+  fell or misses by more than 10 cm;
+- ``restarts2/above_10cm/``: ``--restarts 2 --fall-restarts 0``;
+- ``restarts2/always/``: ``--restarts 2 --fall-restarts 0 --restart-above 0``: two plans on
+  every clip.
 
 Seeds 0 and 1 ran on every clip; seed 2 where either rule needs it (``seed2/``,
 ``validation_ds1/``); the script stops if a needed plan was not run. The pushed set's later
@@ -22,8 +25,9 @@ sys.path.insert(0, "scripts")
 from planner_eval import summary  # noqa: E402
 
 HERE = Path("docs/results/planner")
-ABOVE_M = 0.10
-RULES = {"default": (2, 2), "restarts3": (3, 0)}  # name: (restarts, fall_restarts)
+RULES = {  # folder: (restarts, fall_restarts, restart_above_m)
+    "plans/default": (2, 2, 0.10), "plans/restarts3": (3, 0, 0.10),
+    "restarts2/above_10cm": (2, 0, 0.10), "restarts2/always": (2, 0, 0.0)}
 SETS = {  # name: the files of seeds 0, 1, 2 (seed 2's may be several)
     "heldout_styles": ("heldout_styles.json", "seed1/heldout_styles.json",
                        ["seed2/heldout_styles_remaining.json"]),
@@ -44,13 +48,14 @@ def _rank(plan: dict) -> tuple[bool, float]:
     return bool(plan["fell"]), plan["key_mpjpe_m"]
 
 
-def composed(by_seed: list[dict], clip: str, restarts: int, fall_restarts: int) -> dict:
+def composed(by_seed: list[dict], clip: str, restarts: int, fall_restarts: int,
+             above_m: float) -> dict:
     """The option's row for one clip (``engine._best_plan``'s rule); ``by_seed`` maps each
     seed's clip names to their rows."""
     plans = [by_seed[0][clip]]
     while True:
         best = min(plans, key=_rank)
-        if not best["fell"] and best["key_mpjpe_m"] <= ABOVE_M:
+        if not best["fell"] and best["key_mpjpe_m"] <= above_m:
             break
         if len(plans) >= (restarts + fall_restarts if best["fell"] else restarts):
             break
@@ -72,16 +77,18 @@ def _rows(files: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    for rule, (restarts, fall_restarts) in RULES.items():
-        out_dir = HERE / "plans" / rule
+    for rule, (restarts, fall_restarts, above_m) in RULES.items():
+        out_dir = HERE / rule
         out_dir.mkdir(exist_ok=True)
         for name, (a, b, c) in SETS.items():
             first = json.loads((HERE / a).read_text())
-            by_seed = [_rows([a]), _rows([b]), _rows(c)]
-            rows = [composed(by_seed, r["clip"], restarts, fall_restarts) for r in first["rows"]]
+            seeds = [[a], [b], c][:restarts + fall_restarts]
+            by_seed = [_rows(files) for files in seeds]
+            rows = [composed(by_seed, r["clip"], restarts, fall_restarts, above_m)
+                    for r in first["rows"]]
             out = {"config": {**first["config"], "restarts": restarts,
-                              "fall_restarts": fall_restarts, "restart_above_m": ABOVE_M,
-                              "composed_from": [a, b, *c]},
+                              "fall_restarts": fall_restarts, "restart_above_m": above_m,
+                              "composed_from": sum(seeds, [])},
                    "rows": rows, "summary": summary(rows)}
             (out_dir / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
             s = out["summary"]
