@@ -429,28 +429,35 @@ def test_a_fall_loses_to_any_standing_plan_whatever_its_key_error(walk_2s, monke
     assert planner_report["restart_kept"] == 1 and not result.report.fell
 
 
-@pytest.mark.parametrize("fall_restarts, seeds", [(2, [0, 1, 2]), (1, [0, 1]), (0, [0])])
-def test_plans_after_falls_go_on_while_every_plan_fell(walk_2s, monkeypatch, fall_restarts,
-                                                       seeds):
-    """With one plan for misses, plans that fall are planned again from the next seed, up to
-    ``fall_restarts`` more; the first that stands ends it, whatever its key error."""
+@pytest.mark.parametrize("restarts, fall_restarts, falling, seeds", [
+    (1, 2, 2, [0, 1, 2]), (1, 1, 2, [0, 1]), (1, 0, 2, [0]), (2, 1, 9, [0, 1, 2])])
+def test_plans_after_falls_go_on_while_every_plan_fell(walk_2s, monkeypatch, restarts,
+                                                       fall_restarts, falling, seeds):
+    """After the ``restarts`` plans, plans that all fell are planned again from the next seed,
+    up to ``fall_restarts`` more; the first that stands ends it, whatever its key error. The
+    progress bar never goes back and ends at 1."""
     from blender_addon.core import engine
 
     keys, reference = walk_2s
-    config = PlannerConfig(samples=30, key_retries=0, restarts=1, restart_above_m=0.0,
+    config = PlannerConfig(samples=30, key_retries=0, restarts=restarts, restart_above_m=0.0,
                            fall_restarts=fall_restarts, max_backtracks=0)
     real = engine._planned
 
-    def seeds_0_and_1_fall(run, planner, seed):
+    def seeds_below_falling_fall(run, planner, seed):
         motion = yield from real(run, planner, seed)
-        if seed < 2:
+        if seed < falling:
             motion.fall_times_s.append(1.0)  # as if this plan had fallen
         return motion
 
-    monkeypatch.setattr(engine, "_planned", seeds_0_and_1_fall)
+    monkeypatch.setattr(engine, "_planned", seeds_below_falling_fall)
+    progress = []
     result = inbetween(keys, controller=SamplingPlanner(default_humanoid(), config),
-                       humanoid=default_humanoid(), reference=reference, seed=0)
+                       humanoid=default_humanoid(), reference=reference, seed=0,
+                       progress=progress.append)
     report = result.report.to_dict()
     tried = report["planner"].get("restarts", [{"seed": 0, "fell": True}])
     assert [r["seed"] for r in tried] == seeds
-    assert result.report.fell == (seeds[-1] < 2) and report["seed"] == seeds[-1]
+    assert result.report.fell == (seeds[-1] < falling)
+    if not result.report.fell:
+        assert report["seed"] == seeds[-1]
+    assert progress == sorted(progress) and progress[-1] == 1.0 and max(progress[:-1]) < 1.0

@@ -102,8 +102,9 @@ def planner_line(summary: dict) -> str:
         second = (f", a second pass of {p['refine_samples_per_segment']} "
                   f"({'kept' if p.get('refined') else 'not kept'})")
     if p.get("restarts"):
-        second += (f", {len(p['restarts'])} plans (plan {p['restart_kept'] + 1} kept: closest "
-                   "to the keys)")
+        fell = all(r["fell"] for r in p["restarts"])
+        second += (f", {len(p['restarts'])} plans (plan {p['restart_kept'] + 1} kept: "
+                   f"{'every plan fell' if fell else 'the standing plan closest to the keys'})")
     return (f"planner: {p['samples_per_segment']} samples, {p['kept_states']} kept per 0.1 s"
             f"{second}; "
             f"{p['backtracks']} backtracks, {p.get('key_retries', 0)} keys replanned; "

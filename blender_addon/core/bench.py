@@ -168,7 +168,7 @@ def _planner_figures_once(motion_s: float, budget: int | None) -> dict:
             "planner_share_of_rollout_rate": round(raw / us, 3),
             "planner_backtracks": stats["backtracks"],
             "planner_key_retries": stats["key_retries"],
-            "planner_plans": len(stats.get("restarts", ())) or 1,  # more where one missed
+            "planner_plans": len(stats.get("restarts", ())) or 1,  # more where one missed or fell
             "planner_motion_s": keys.duration_s}
 
 

@@ -201,10 +201,14 @@ def _best_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps:
     n = max(1, planner.config.restarts)
     n_falling = n + max(0, planner.config.fall_restarts)
     good_enough_m = planner.config.restart_above_m
+    # the bar never goes back: the first n plans share [0, 0.9) (all of it without plans
+    # after falls), each plan after falls half of what is left
+    top, reserve = 0.0, 0.9 if n_falling > n else 1.0
     best, tried = None, []
     for k in range(n_falling):
-        # a plan after falls redoes the last share of the bar: it was not foreseen
-        motion = yield from _share_of_progress(_planned(run, planner, seed + k), min(k, n - 1), n)
+        lo, span = (k * reserve / n, reserve / n) if k < n else (top, (1.0 - top) / 2)
+        motion = yield from _share_of_progress(_planned(run, planner, seed + k), lo, span)
+        top = lo + span
         res = _result(keys, run, motion, planner.name, seed + k, 0.0, key_frames, out_fps,
                       time.perf_counter() - t_start)
         miss = float(np.mean(key_errors(res.clip, keys)["key_mpjpe_m"][1:])) \
@@ -216,6 +220,7 @@ def _best_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps:
         if best[0] <= (False, good_enough_m) or (k + 1 >= n and not best[0][0]):
             break
     _, res, kept = best
+    yield 1.0
     res.report.wall_time_s = time.perf_counter() - t_start
     if len(tried) > 1:
         res.report.extra["planner"].update(
@@ -224,14 +229,15 @@ def _best_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps:
     return res
 
 
-def _share_of_progress(gen: Iterator, k: int, n: int) -> Iterator[float]:
-    """Yield ``gen``'s progress as the k-th of n equal shares; return what it returns."""
+def _share_of_progress(gen: Iterator, lo: float, span: float) -> Iterator[float]:
+    """Yield ``gen``'s progress mapped onto [lo, lo + span], below 1 (the caller says when it
+    is done); return what it returns."""
     while True:
         try:
             item = next(gen)
         except StopIteration as stop:
             return stop.value
-        yield (k + item) / n
+        yield min(lo + span * item, 0.999)
 
 
 def _stepped(run: _Run, controller, assist: float) -> Iterator[float]:

@@ -190,6 +190,8 @@ def test_the_report_names_which_of_several_plans_was_kept():
                "restarts": [{"seed": 0, "fell": False, "key_mpjpe_m": 0.2},
                             {"seed": 1, "fell": False, "key_mpjpe_m": 0.1}]}
     line = planner_line({"planner": planner})
-    assert "2 plans (plan 2 kept: closest to the keys)" in line
+    assert "2 plans (plan 2 kept: the standing plan closest to the keys)" in line
+    planner["restarts"] = [dict(r, fell=True) for r in planner["restarts"]]
+    assert "2 plans (plan 2 kept: every plan fell)" in planner_line({"planner": planner})
     assert "2 plans" not in planner_line({"planner": {k: v for k, v in planner.items()
                                                       if k != "restarts"}})

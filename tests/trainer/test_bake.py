@@ -61,7 +61,8 @@ def test_without_a_budget_a_bake_is_made_at_the_planners_default(two_clips, tmp_
 def test_a_bake_made_before_an_option_resumes_only_with_the_option_off(two_clips, tmp_path):
     run_bake(two_clips, tmp_path, budget=20, max_clips=1)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
-    for option in ("lock_feet", "contact_timeconst_s"):  # as bakes before them were written
+    # as bakes before them were written
+    for option in ("lock_feet", "contact_timeconst_s", "restarts", "fall_restarts"):
         del manifest["made_with"]["planner"][option]
     (tmp_path / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ValueError, match="bake into another folder"):
