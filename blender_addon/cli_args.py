@@ -51,7 +51,8 @@ def add_controller_options(p) -> None:
     p.add_argument("--restarts", type=int, default=None, metavar="N",
                    help="planner: whole plans at most, from consecutive seeds: another is made "
                         "while the best so far fell or misses the keys by more than 10 cm, and "
-                        "the one closest to the keys is kept (default 2; 1: one plan)")
+                        "the one closest to the keys is kept (default 2; 1 with --fall-restarts 0: "
+                        "one plan)")
     p.add_argument("--fall-restarts", type=int, default=None, metavar="N",
                    help="planner: further whole plans, beyond --restarts, while every plan so "
                         "far fell (default 2; 0: none)")
