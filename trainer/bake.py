@@ -26,6 +26,14 @@ MANIFEST = "manifest.json"
 BAKE_RESTARTS = 1
 
 
+def bake_config(budget: int, lock_feet: bool = False):
+    """The planner configuration a bake plans with and its manifest records."""
+    from blender_addon.core.planner import PlannerConfig
+
+    return PlannerConfig(samples=budget, lock_feet=lock_feet, restarts=BAKE_RESTARTS,
+                         fall_restarts=0)
+
+
 def _file_hash(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
@@ -47,14 +55,12 @@ def bake_clip(name: str, root_pos_m: np.ndarray, local_quat_wxyz: np.ndarray,
     from blender_addon.core.defaults import default_humanoid
     from blender_addon.core.keyframes import keys_every
     from blender_addon.core.motion import Motion
-    from blender_addon.core.planner import PlannerConfig
     from blender_addon.core.request import InbetweenRequest, run
 
     clip = Motion.at_rate(root_pos_m, local_quat_wxyz, 30.0, default_humanoid().skeleton, name)
     keys = keys_every(clip, interval_s)
     t0 = time.perf_counter()
-    config = PlannerConfig(samples=budget, lock_feet=lock_feet, restarts=BAKE_RESTARTS,
-                           fall_restarts=0)
+    config = bake_config(budget, lock_feet)
     *_, result = run(InbetweenRequest(keys, planner_config=config, seed=seed,
                                       kinematic_model_file=kinematic_file))
     rep = result.report.to_dict()
@@ -103,8 +109,7 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
     manifest = read_manifest(out)
     humanoid = default_humanoid()
     budget = DEFAULT_SAMPLES if budget is None else budget
-    config = PlannerConfig(samples=budget, lock_feet=lock_feet, restarts=BAKE_RESTARTS,
-                           fall_restarts=0)
+    config = bake_config(budget, lock_feet)
     made_with = {"humanoid_hash": humanoid.model_hash, "budget": budget,
                  "seed": seed, "interval_s": list(interval_s),
                  "kinematic_hash": _file_hash(Path(kinematic_file or DEFAULT_KINEMATIC_FILE)),
