@@ -3,7 +3,8 @@
 # (core, CLI, Blender add-on on bpy 5.0.1), then the Blender tests on bpy 4.2, 4.5 and 5.3, then
 # the trainer's tests in a venv with torch and rsl_rl.
 # Extra arguments go to every pytest run. PIB_DROP_VENVS=1 (set by .ci/run) deletes each venv
-# once its tests ran, so the disk holds one at a time (~1.5 GB each, ~6 GB with torch).
+# once its tests ran, the trainer's too, so the disk holds one at a time (~1.5 GB each, ~6.5 GB
+# with torch) and a CI clone leaves none behind.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/_venv.sh .venv-test -e ".[test,blender]"
@@ -12,4 +13,7 @@ source scripts/_venv.sh .venv-test -e ".[test,blender]"
 if [ "${PIB_DROP_VENVS:-0}" = 1 ]; then rm -rf .venv-test; fi
 bash scripts/test_blender_versions.sh "$@"
 source scripts/_venv.sh .venv-train -e ".[test,trainer]"
-.venv-train/bin/python -m pytest -q tests/trainer "$@"
+status=0
+.venv-train/bin/python -m pytest -q tests/trainer "$@" || status=$?
+if [ "${PIB_DROP_VENVS:-0}" = 1 ]; then rm -rf .venv-train; fi
+exit "$status"
