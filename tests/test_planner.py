@@ -115,6 +115,22 @@ def test_the_committed_motion_is_exactly_what_mujoco_simulates_from_its_controls
     np.testing.assert_array_equal(replayed, plan.qpos[1:])
 
 
+def test_the_plan_reports_the_offsets_its_controls_carry_over_the_base(walk_2s):
+    config = _one_plan(samples=30, key_retries=0, smooth_targets=False)
+    planner = SamplingPlanner(default_humanoid(), config)
+    steps, qpos, qvel, base = _planner_inputs(walk_2s)
+    *_, plan = planner.plan(qpos[0], qvel[0], base, qpos[1:steps + 1], qvel[1:steps + 1],
+                            np.array([29, 59]))
+    nu, per_segment = base.shape[1], config.segment_steps * planner.substeps
+    assert plan.offsets.shape == (steps // config.segment_steps, nu)
+    # held targets, a step ramp: every physics step of a segment is the base + its offset
+    carried = plan.ctrl[:, :nu] - np.repeat(base, planner.substeps, axis=0)
+    np.testing.assert_allclose(carried, np.repeat(plan.offsets, per_segment, axis=0),
+                               rtol=0, atol=1e-12)
+    assert np.all(plan.offsets[:, planner.sigma == 0] == 0)  # the arms follow the reference
+    assert np.abs(plan.offsets[:, planner.sigma > 0]).max() > 0.05
+
+
 def test_a_second_pass_smooths_the_motion_and_is_dropped_when_it_costs_more(walk_2s):
     keys, reference = walk_2s
 

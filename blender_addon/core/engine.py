@@ -27,6 +27,7 @@ from .kinematics import forward_kinematics, qpos_to_pose
 from .metrics import key_errors
 from .motion import Motion
 from .observation import observe
+from .plan_inputs import PlanInputs, plan_inputs
 from .reference import slerp_reference
 from .rotations import heading_angle, wrap_angle
 from .sim import BatchSim, Push, lead_targets, push_seed, random_pushes
@@ -298,17 +299,11 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
     and contact checks as a stepped run; returns a ``_Simulated``."""
     sim, steps = run.sim, run.steps
     qpos0, qvel0 = _start_state(sim, run.motion)
-    times = np.arange(steps + 1) / CONTROL_HZ
-    root, rot = run.motion.sample(times)
-    ref_qpos, ref_qvel = reference_qpos_qvel(sim.model, sim.layout, root, rot, CONTROL_HZ)
-    key_steps = np.round(run.sim_keys.times_s[1:] * CONTROL_HZ).astype(int) - 1
-    planned = (key_steps >= 0) & (key_steps < steps)
-    joint_set = run.sim_keys.joint_set
+    inputs = plan_inputs(run, planner, _push_forces(run))
     plan = None
-    guide = _guide(run, planner)
-    for item in planner.plan(qpos0, qvel0, run.base_ctrl, ref_qpos[1:], ref_qvel[1:],
-                             key_steps[planned], _push_forces(run), seed,
-                             None if joint_set is None else joint_set[1:][planned], guide):
+    whole = inputs.window(0)
+    guide = whole["guide"]
+    for item in planner.plan(qpos0, qvel0, seed=seed, **whole):
         if isinstance(item, float):
             yield item
         else:
@@ -339,20 +334,22 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
                          "samples": st.samples, "segments": st.segments,
                          "backtracks": st.backtracks, "redone_segments": st.redone_segments,
                          "key_retries": st.key_retries,
-                         "cost_per_key": _cost_per_key(plan, key_steps, planner),
+                         "cost_per_key": _cost_per_key(plan, inputs.key_steps, planner),
                          "physics_steps": st.physics_steps, "dead_ends_s": st.dead_ends_s}}
     return _Simulated(plan.qpos, plan.qvel, falls, max_pen, np.zeros(steps), extra)
 
 
-def _guide(run: _Run, planner):
-    """The planner's policy guide, observing what the policy observes when it drives alone."""
-    policy = getattr(planner, "guide_policy", None)
-    if policy is None:
-        return None
-    from .planner_guide import PolicyGuide
-
-    obs_keys = run.motion if policy.observation == "tracking" else run.sim_keys
-    return PolicyGuide(policy, planner.model, planner.layout, obs_keys, run.base_ctrl)
+def planner_inputs(keys: Motion, planner, humanoid: HumanoidModel | None = None,
+                   reference: Motion | None = None) -> PlanInputs:
+    """What the planner takes for ``keys`` and ``reference`` as ``run_inbetween`` plans them
+    (no pushes), to plan windows of the clip from states reached another way; the states of
+    a stepped run of the same keys (``InbetweenResult.sim_qpos``) are on the same steps."""
+    humanoid = humanoid or build_humanoid(keys.skeleton)
+    run = _set_up(keys, planner, humanoid, reference, [], 0.45)
+    try:
+        return plan_inputs(run, planner, None)
+    finally:
+        run.sim.close()
 
 
 def _cost_per_key(plan, key_steps: np.ndarray, planner) -> list[float]:

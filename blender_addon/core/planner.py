@@ -207,6 +207,9 @@ class PlanResult:
     ctrl: np.ndarray  # [steps * substeps, nu + xfrc]: the controls that reproduce it
     stats: PlanStats
     segment_cost: np.ndarray  # [segments] the committed chain's cost of each segment (no jerk)
+    # [segments, nu] the committed chain's sampled offsets (rad) on its pass's base: the
+    # correction the search chose over the reference's (or the guide's) PD targets
+    offsets: np.ndarray | None = None
 
 
 @dataclass
@@ -625,15 +628,17 @@ def _gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
 def _trace(beams: list[_Beam], ncontrol: int, stats: PlanStats) -> PlanResult:
     """Follow the parent links back from the cheapest final state."""
     i = int(np.argmin(beams[-1].cost))
-    qpos, qvel, ctrl, cost = [], [], [], []
+    qpos, qvel, ctrl, cost, offsets = [], [], [], [], []
     for beam in reversed(beams[1:]):
         qpos.append(beam.qpos[i])
         qvel.append(beam.qvel[i])
         ctrl.append(beam.ctrl[i])
         cost.append(float(beam.track[i]))
+        offsets.append(beam.offset[i])
         i = int(beam.parent[i])
     first = beams[0]
     return PlanResult(np.concatenate([first.qpos[0], *reversed(qpos)]),
                       np.concatenate([first.qvel[0], *reversed(qvel)]),
                       np.concatenate(list(reversed(ctrl))) if ctrl else np.zeros((0, ncontrol)),
-                      stats, np.array(cost[::-1]))
+                      stats, np.array(cost[::-1]),
+                      np.array(offsets[::-1]).reshape(len(offsets), first.offset.shape[1]))

@@ -31,6 +31,15 @@ class PolicyGuide:
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.datas: list = []
         self.evaluations = 0
+        self.step0 = 0  # the clip's control step of the plan's first step
+
+    def from_step(self, step0: int) -> PolicyGuide:
+        """The same guide for a plan that starts at the clip's control step ``step0``."""
+        import copy
+
+        out = copy.copy(self)
+        out.step0 = self.step0 + int(step0)
+        return out
 
     def _datas(self, n: int) -> list:
         while len(self.datas) < n:
@@ -38,9 +47,10 @@ class PolicyGuide:
         return self.datas[:n]
 
     def residual(self, states: np.ndarray, step: int) -> np.ndarray:
-        """The policy's correction at control step ``step`` from each of ``states``
+        """The policy's correction at the plan's control step ``step`` from each of ``states``
         [B, nstate] (full physics states, as ``mujoco.rollout`` takes them)."""
         mj = self._mj
+        step = step + self.step0
         datas = self._datas(len(states))
         for d, s in zip(datas, states):
             mj.mj_setState(self.model, d, s, self.spec)

@@ -1,0 +1,168 @@
+"""The planner's corrections on a policy's own states (DAgger-style labels), and how much of
+them the state decides.
+
+    python scripts/planner_labels.py CLIP.bvh ... --out DIR [--seconds 4] [--every 0.1]
+        [--horizon 0.5] [--seeds 0 1] [--samples 550] [--policy FILE] [--threads 1]
+    python scripts/planner_labels.py --fit DIR
+
+Per clip (keys every 1 s, the learned reference, assist 0): the policy drives the body; from
+every ``--every`` s of its run until 0.4 s before its fall, the planner, guided by the same
+policy, plans ``--horizon`` s on at each seed. A label is the first 0.1 s segment's chosen
+offset over the policy's PD targets, in units of the sampling noise, on the sampled joints:
+what the search would add to the policy there. One ``DIR/<clip>.npz`` per clip (the policy's
+observation at each state too); clips already there are skipped, so a run resumes.
+
+``--fit`` reads them all: the labels' power (1 = the sampling noise), the part two seeds share
+(the state-decided part; the rest is the search's chance), and a ridge regression from the
+observation fitted on the other clips, scored on each clip in turn.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from blender_addon.core.clip import load_bvh_clip  # noqa: E402
+from blender_addon.core.defaults import CONTROL_HZ  # noqa: E402
+from blender_addon.core.engine import inbetween_result, planner_inputs  # noqa: E402
+from blender_addon.core.features import features_from_datas  # noqa: E402
+from blender_addon.core.keyframes import keys_every  # noqa: E402
+from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE  # noqa: E402
+from blender_addon.core.motion import without_bind_pose  # noqa: E402
+from blender_addon.core.observation import observe  # noqa: E402
+from blender_addon.core.planner import PlannerConfig, SamplingPlanner  # noqa: E402
+from blender_addon.core.request import InbetweenRequest, prepare, run  # noqa: E402
+
+SEGMENT_STEPS = 3
+BEFORE_FALL_S = 0.4  # states this close to the policy's fall are lost: every plan dead-ends
+
+
+def label_clip(path: Path, args) -> dict:
+    import mujoco
+
+    clip = without_bind_pose(load_bvh_clip(path).clip)
+    clip = clip.cut(0, min(clip.num_frames, int(round(args.seconds * clip.fps)) + 1))
+    keys = keys_every(clip, 1.0)
+    request = InbetweenRequest(keys, controller="policy", policy_file=args.policy,
+                               kinematic_model_file=str(DEFAULT_KINEMATIC_FILE),
+                               reference="kinematic")
+    driven = inbetween_result(run(request))
+    fall = driven.report.fall_times_s
+    plan = prepare(request)
+    config = PlannerConfig(samples=args.samples, restarts=1, fall_restarts=0, key_retries=0,
+                           max_backtracks=2, backtrack_growth=1.0, threads=args.threads)
+    planner = SamplingPlanner(plan.humanoid, config, guide_policy=plan.controller)
+    inputs = planner_inputs(keys, planner, plan.humanoid, plan.reference)
+    sampled = planner.sigma > 0
+    end = int((fall[0] - BEFORE_FALL_S) * CONTROL_HZ) if fall else inputs.steps - SEGMENT_STEPS
+    every = max(1, int(round(args.every * CONTROL_HZ)))
+    horizon = int(round(args.horizon * CONTROL_HZ))
+    d = mujoco.MjData(planner.model)
+    rows = {"t_s": [], "obs": [], "labels": [], "dead_ends": [], "wall_s": []}
+    for k in range(every, end, every):
+        t0 = time.perf_counter()
+        window = inputs.window(k, horizon)
+        labels, dead = [], []
+        for seed in args.seeds:
+            *_, planned = planner.plan(driven.sim_qpos[k], driven.sim_qvel[k], seed=seed,
+                                       **window)
+            labels.append(planned.offsets[0, sampled] / planner.sigma[sampled])
+            dead.append(len(planned.stats.dead_ends_s))
+        d.qpos[:], d.qvel[:] = driven.sim_qpos[k], driven.sim_qvel[k]
+        mujoco.mj_forward(planner.model, d)
+        guide = window["guide"]
+        feats = features_from_datas(planner.model, [d], planner.layout, guide.body_ids)
+        rows["obs"].append(observe(feats, guide.obs_keys, np.array([k / CONTROL_HZ]))[0])
+        rows["t_s"].append(k / CONTROL_HZ)
+        rows["labels"].append(labels)
+        rows["dead_ends"].append(dead)
+        rows["wall_s"].append(time.perf_counter() - t0)
+    out = {name: np.asarray(v, dtype=np.float32 if name == "obs" else None)
+           for name, v in rows.items()}
+    return {**out, "policy_fall_s": np.float64(fall[0] if fall else -1.0),
+            "seeds": np.asarray(args.seeds)}
+
+
+def _ridge(x: np.ndarray, y: np.ndarray, lam: float):
+    mean, scale, ym = x.mean(0), x.std(0) + 1e-6, y.mean(0)
+    z = (x - mean) / scale
+    w = np.linalg.solve(z.T @ z + lam * len(z) * np.eye(z.shape[1]), z.T @ (y - ym))
+    return lambda xn: ((xn - mean) / scale) @ w + ym
+
+
+def fit(folder: Path) -> None:
+    files = sorted(folder.glob("*.npz"))
+    parts = [np.load(f) for f in files]
+    parts = [p for p in parts if len(p["t_s"])]
+    obs = np.concatenate([p["obs"] for p in parts]).astype(np.float64)
+    lab = np.concatenate([p["labels"] for p in parts])
+    clip = np.concatenate([np.full(len(p["t_s"]), i) for i, p in enumerate(parts)])
+    to_fall = np.concatenate([np.where(p["policy_fall_s"] > 0, p["policy_fall_s"] - p["t_s"],
+                                       np.inf) for p in parts])
+    a, b = lab[:, 0], lab[:, 1]
+    power = 0.5 * (np.mean(a**2) + np.mean(b**2))
+    shared = np.mean(a * b)
+    print(f"{len(obs)} states of {len(parts)} clips; label power {power:.3f} (sampling noise "
+          f"1), shared by two seeds {shared:.3f}: the state decides {shared / power:.1%}")
+    for lo, hi in ((0.0, 0.7), (0.7, 1.2), (1.2, np.inf)):
+        m = (to_fall > lo) & (to_fall <= hi)
+        if m.any():
+            p = 0.5 * (np.mean(a[m]**2) + np.mean(b[m]**2))
+            print(f"  {lo}-{hi} s before the policy's fall: {m.sum()} states, shared "
+                  f"{np.mean(a[m] * b[m]):.3f} of {p:.3f}")
+    if len(parts) < 2:
+        print("  (the regression needs two clips or more: it is scored on clips it did not see)")
+        return
+    for lam in (0.1, 1.0, 10.0, 100.0):
+        err = total = 0.0
+        for c in np.unique(clip):
+            train, test = clip != c, clip == c
+            predicted = _ridge(obs[train], lab[train].mean(1), lam)(obs[test])
+            err += float(np.sum((lab[test] - predicted[:, None]) ** 2))
+            total += float(np.sum(lab[test] ** 2))
+        print(f"  ridge λ {lam:g}, held-out clips: R² {1 - err / total:+.3f} of one seed's label "
+              f"(the state-decided ceiling {shared / power:.3f})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("clips", nargs="*", type=Path)
+    ap.add_argument("--out", type=Path)
+    ap.add_argument("--fit", type=Path, help="a folder of labels to measure")
+    ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--every", type=float, default=0.1)
+    ap.add_argument("--horizon", type=float, default=0.5)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--samples", type=int, default=550)
+    ap.add_argument("--policy", default=None, help="ONNX policy (default: the bundled one)")
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args(argv)
+    if args.fit:
+        fit(args.fit)
+        return 0
+    if not args.out or not args.clips:
+        ap.error("give clips and --out, or --fit DIR")
+    if len(args.seeds) < 2:
+        ap.error("--seeds needs two or more: the seeds' agreement is the measurement")
+    args.out.mkdir(parents=True, exist_ok=True)
+    for path in args.clips:
+        target = args.out / f"{path.stem}.npz"
+        if target.exists():
+            continue
+        t0 = time.perf_counter()
+        labelled = label_clip(path, args)
+        np.savez_compressed(target, **labelled)
+        print(f"{path.stem}: {len(labelled['t_s'])} states, policy fall "
+              f"{float(labelled['policy_fall_s']):.2f} s, {time.perf_counter() - t0:.0f} s",
+              flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,49 @@
+"""scripts/planner_labels.py: the planner's labels on a policy's own states, resumable."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+from fixture_paths import BANDAI_10S, BANDAI_WALK
+
+from blender_addon.core.defaults import default_humanoid
+from blender_addon.core.observation import OBS_DIM
+from blender_addon.core.planner import PlannerConfig, sampling_noise_rad
+
+SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "planner_labels.py"
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("planner_labels", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_labels_are_the_planners_offsets_on_the_policys_states_and_a_run_resumes(tmp_path,
+                                                                                  capsys):
+    labels = _script()
+    args = ["--out", str(tmp_path), "--samples", "20", "--seconds", "2", "--every", "0.3"]
+    assert labels.main([str(BANDAI_WALK), str(BANDAI_10S), *args]) == 0
+    sampled = int((sampling_noise_rad(default_humanoid(), PlannerConfig()) > 0).sum())
+    for clip in (BANDAI_WALK, BANDAI_10S):
+        got = np.load(tmp_path / f"{clip.stem}.npz")
+        n = len(got["t_s"])
+        fall = float(got["policy_fall_s"])
+        # probes every 0.3 s up to 0.4 s before the bundled policy's fall (or the last segment)
+        end = int((fall - 0.4) * 30) if fall > 0 else 60 - 3
+        assert n == len(range(9, end, 9))
+        assert n > 0
+        assert got["labels"].shape == (n, 2, sampled) and got["obs"].shape == (n, OBS_DIM)
+        assert np.all(np.isfinite(got["labels"])) and np.abs(got["labels"]).max() > 0.1
+        assert not np.array_equal(got["labels"][:, 0], got["labels"][:, 1])  # two seeds
+    first = (tmp_path / f"{BANDAI_WALK.stem}.npz").stat().st_mtime_ns
+    capsys.readouterr()
+    assert labels.main([str(BANDAI_WALK), *args]) == 0  # done already: skipped
+    assert capsys.readouterr().out == ""
+    assert (tmp_path / f"{BANDAI_WALK.stem}.npz").stat().st_mtime_ns == first
+    labels.main(["--fit", str(tmp_path)])
+    report = capsys.readouterr().out
+    assert "shared by two seeds" in report and report.count("held-out clips: R²") == 4
