@@ -34,7 +34,7 @@ from blender_addon.core.engine import inbetween_result, planner_inputs  # noqa: 
 from blender_addon.core.features import features_from_datas  # noqa: E402
 from blender_addon.core.keyframes import keys_every  # noqa: E402
 from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE  # noqa: E402
-from blender_addon.core.motion import without_bind_pose  # noqa: E402
+from blender_addon.core.motion import KeyframeError, without_bind_pose  # noqa: E402
 from blender_addon.core.observation import observe  # noqa: E402
 from blender_addon.core.planner import PlannerConfig, SamplingPlanner  # noqa: E402
 from blender_addon.core.request import InbetweenRequest, prepare, run  # noqa: E402
@@ -156,7 +156,11 @@ def main(argv: list[str] | None = None) -> int:
         if target.exists():
             continue
         t0 = time.perf_counter()
-        labelled = label_clip(path, args)
+        try:
+            labelled = label_clip(path, args)
+        except KeyframeError as err:  # a clip under 1 s has one key
+            print(f"{path.stem}: skipped ({err})", flush=True)
+            continue
         np.savez_compressed(target, **labelled)
         print(f"{path.stem}: {len(labelled['t_s'])} states, policy fall "
               f"{float(labelled['policy_fall_s']):.2f} s, {time.perf_counter() - t0:.0f} s",

@@ -47,3 +47,13 @@ def test_labels_are_the_planners_offsets_on_the_policys_states_and_a_run_resumes
     labels.main(["--fit", str(tmp_path)])
     report = capsys.readouterr().out
     assert "shared by two seeds" in report and report.count("held-out clips: R²") == 4
+
+
+def test_a_clip_too_short_for_two_keys_is_skipped_with_its_reason(tmp_path, capsys):
+    lines = BANDAI_WALK.read_text().splitlines()
+    at = lines.index("MOTION")
+    short = tmp_path / "short.bvh"  # 20 frames at 30 fps: one key
+    short.write_text("\n".join([*lines[:at + 1], "Frames:\t20", *lines[at + 2:at + 23]]) + "\n")
+    assert _script().main([str(short), "--out", str(tmp_path / "out"), "--samples", "20"]) == 0
+    assert "short: skipped (need at least 2 keys" in capsys.readouterr().out
+    assert not (tmp_path / "out" / "short.npz").exists()
