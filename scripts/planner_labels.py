@@ -2,15 +2,19 @@
 them the state decides.
 
     python scripts/planner_labels.py CLIP.bvh ... --out DIR [--seconds 4] [--every 0.1]
-        [--horizon 0.5] [--seeds 0 1] [--samples 550] [--policy FILE] [--threads 1]
+        [--horizon 0.5] [--seeds 0 1] [--label chosen|improvement] [--candidates 256]
+        [--samples 550] [--policy FILE] [--threads 1]
     python scripts/planner_labels.py --fit DIR
 
 Per clip (keys every 1 s, the learned reference, assist 0): the policy drives the body; from
 every ``--every`` s of its run until 0.4 s before its fall, the planner, guided by the same
 policy, plans ``--horizon`` s on at each seed. A label is the first 0.1 s segment's chosen
 offset over the policy's PD targets, in units of the sampling noise, on the sampled joints:
-what the search would add to the policy there. One ``DIR/<clip>.npz`` per clip (the policy's
-observation at each state too); clips already there are skipped, so a run resumes.
+what the search would add to the policy there. With ``--label improvement`` it is instead the
+policy's one-step improvement there (``core.improvement``: ``--candidates`` offsets held for
+0.1 s, the policy alone to the horizon, weighted by the planner's cost). One
+``DIR/<clip>.npz`` per clip (the policy's observation at each state too); clips already there
+are skipped, so a run resumes.
 
 ``--fit`` reads them all: the labels' power (1 = the sampling noise), the part two seeds share
 (the state-decided part; the rest is the search's chance), and a ridge regression from the
@@ -32,6 +36,7 @@ from blender_addon.core.clip import load_bvh_clip  # noqa: E402
 from blender_addon.core.defaults import CONTROL_HZ  # noqa: E402
 from blender_addon.core.engine import inbetween_result, planner_inputs  # noqa: E402
 from blender_addon.core.features import features_from_datas  # noqa: E402
+from blender_addon.core.improvement import improvement  # noqa: E402
 from blender_addon.core.keyframes import keys_every  # noqa: E402
 from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE  # noqa: E402
 from blender_addon.core.motion import KeyframeError, without_bind_pose  # noqa: E402
@@ -70,10 +75,16 @@ def label_clip(path: Path, args) -> dict:
         window = inputs.window(k, horizon)
         labels, dead = [], []
         for seed in args.seeds:
-            *_, planned = planner.plan(driven.sim_qpos[k], driven.sim_qvel[k], seed=seed,
-                                       **window)
-            labels.append(planned.offsets[0, sampled] / planner.sigma[sampled])
-            dead.append(len(planned.stats.dead_ends_s))
+            if args.label == "improvement":
+                offset = improvement(planner, driven.sim_qpos[k], driven.sim_qvel[k],
+                                     args.candidates, seed, **window)
+                dead.append(0)
+            else:
+                *_, planned = planner.plan(driven.sim_qpos[k], driven.sim_qvel[k], seed=seed,
+                                           **window)
+                offset = planned.offsets[0]
+                dead.append(len(planned.stats.dead_ends_s))
+            labels.append(offset[sampled] / planner.sigma[sampled])
         d.qpos[:], d.qvel[:] = driven.sim_qpos[k], driven.sim_qvel[k]
         mujoco.mj_forward(planner.model, d)
         guide = window["guide"]
@@ -86,7 +97,7 @@ def label_clip(path: Path, args) -> dict:
     out = {name: np.asarray(v, dtype=np.float32 if name == "obs" else None)
            for name, v in rows.items()}
     return {**out, "policy_fall_s": np.float64(fall[0] if fall else -1.0),
-            "seeds": np.asarray(args.seeds)}
+            "seeds": np.asarray(args.seeds), "label": np.asarray(args.label)}
 
 
 def _ridge(x: np.ndarray, y: np.ndarray, lam: float):
@@ -139,6 +150,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--every", type=float, default=0.1)
     ap.add_argument("--horizon", type=float, default=0.5)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--label", choices=("chosen", "improvement"), default="chosen",
+                    help="chosen: the guided plan's first offset; improvement: the cost-weighted "
+                    "mean of --candidates offsets held 0.1 s, the policy alone after "
+                    "(core/improvement.py)")
+    ap.add_argument("--candidates", type=int, default=256)
     ap.add_argument("--samples", type=int, default=550)
     ap.add_argument("--policy", default=None, help="ONNX policy (default: the bundled one)")
     ap.add_argument("--threads", type=int, default=1)

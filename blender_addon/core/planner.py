@@ -167,6 +167,18 @@ class PlannerConfig:
         return max(1, self.kept or self.samples // 10)
 
 
+def key_masks(steps: int, key_steps, key_joints) -> tuple[np.ndarray, np.ndarray | None]:
+    """[steps] bool: the steps ending on a key; [steps, J] bool or None: the joints each step's
+    key sets (every joint where no key is)."""
+    at_key = np.zeros(steps, dtype=bool)
+    at_key[np.asarray(key_steps, dtype=int)] = True
+    joints = None
+    if key_joints is not None:
+        joints = np.ones((steps, np.shape(key_joints)[1]), dtype=bool)
+        joints[np.asarray(key_steps, dtype=int)] = key_joints
+    return at_key, joints
+
+
 def sampling_noise_rad(humanoid, config: PlannerConfig) -> np.ndarray:
     """[nu]: the offsets' standard deviation (rad) per actuated coordinate, ``noise_scale``
     applied: what a bake records of how its planner sampled."""
@@ -298,12 +310,7 @@ class SamplingPlanner:
 
         steps = len(base_ctrl)
         ref = reference_readings(self.model, ref_qpos, ref_qvel)
-        at_key = np.zeros(steps, dtype=bool)
-        at_key[np.asarray(key_steps, dtype=int)] = True
-        joints = None
-        if key_joints is not None:
-            joints = np.ones((steps, np.shape(key_joints)[1]), dtype=bool)
-            joints[np.asarray(key_steps, dtype=int)] = key_joints
+        at_key, joints = key_masks(steps, key_steps, key_joints)
         start = self.start_state(qpos0, qvel0)
         ncontrol = self.actuators.nu + (xfrc.shape[1] if xfrc is not None else 0)
         root = self._root_beam(start, qpos0, qvel0, ncontrol)
