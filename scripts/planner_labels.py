@@ -5,6 +5,7 @@ them the state decides.
         [--horizon 0.5] [--seeds 0 1] [--label chosen|improvement] [--candidates 256]
         [--samples 550] [--policy FILE] [--threads 1]
     python scripts/planner_labels.py --fit DIR
+    python scripts/planner_labels.py CLIP.bvh ... --evaluate [--correct DIR:GAIN ...]
 
 Per clip (keys every 1 s, the learned reference, assist 0): the policy drives the body; from
 every ``--every`` s of its run until 0.4 s before its fall, the planner, guided by the same
@@ -16,9 +17,14 @@ policy's one-step improvement there (``core.improvement``: ``--candidates`` offs
 ``DIR/<clip>.npz`` per clip (the policy's observation at each state too); clips already there
 are skipped, so a run resumes.
 
-``--fit`` reads them all: the labels' power (1 = the sampling noise), the part two seeds share
-(the state-decided part; the rest is the search's chance), and a ridge regression from the
-observation fitted on the other clips, scored on each clip in turn.
+``--correct DIR:GAIN`` (repeatable) drives and guides with the policy plus a ridge fit of
+DIR's labels × GAIN: label the corrected policy's own states and fit again, and that is
+DAgger's loop; ``--evaluate`` only runs the (corrected) policy on the clips and prints the time
+to its fall.
+
+``--fit`` reads them all: the labels' power (1 = the sampling noise), the part two seeds
+share (the state-decided part; the rest is the search's chance), and a ridge regression from
+the observation fitted on the other clips, scored on each clip in turn.
 """
 
 from __future__ import annotations
@@ -34,35 +40,99 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from blender_addon.core.clip import load_bvh_clip  # noqa: E402
 from blender_addon.core.defaults import CONTROL_HZ  # noqa: E402
-from blender_addon.core.engine import inbetween_result, planner_inputs  # noqa: E402
+from blender_addon.core.engine import inbetween, planner_inputs  # noqa: E402
 from blender_addon.core.features import features_from_datas  # noqa: E402
 from blender_addon.core.improvement import improvement  # noqa: E402
 from blender_addon.core.keyframes import keys_every  # noqa: E402
 from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE  # noqa: E402
 from blender_addon.core.motion import KeyframeError, without_bind_pose  # noqa: E402
 from blender_addon.core.observation import observe  # noqa: E402
-from blender_addon.core.planner import PlannerConfig, SamplingPlanner  # noqa: E402
-from blender_addon.core.request import InbetweenRequest, prepare, run  # noqa: E402
+from blender_addon.core.planner import (  # noqa: E402
+    PlannerConfig,
+    SamplingPlanner,
+    sampling_noise_rad,
+)
+from blender_addon.core.request import InbetweenRequest, prepare  # noqa: E402
 
 SEGMENT_STEPS = 3
 BEFORE_FALL_S = 0.4  # states this close to the policy's fall are lost: every plan dead-ends
 
 
-def label_clip(path: Path, args) -> dict:
-    import mujoco
+class CorrectedPolicy:
+    """A policy whose PD targets get each ridge fit of earlier labels × its gain added (in
+    units of the sampling noise, on the sampled joints): a round of DAgger's loop."""
 
-    clip = without_bind_pose(load_bvh_clip(path).clip)
-    clip = clip.cut(0, min(clip.num_frames, int(round(args.seconds * clip.fps)) + 1))
-    keys = keys_every(clip, 1.0)
+    def __init__(self, inner, fits: list, sigma: np.ndarray):
+        self.inner, self.fits, self.sigma, self.sampled = inner, fits, sigma, sigma > 0
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def act(self, obs: np.ndarray, base_ctrl: np.ndarray) -> np.ndarray:
+        out = np.array(self.inner.act(obs, base_ctrl), dtype=np.float64)
+        for gain, predict in self.fits:
+            out[:, self.sampled] += gain * predict(obs) * self.sigma[self.sampled]
+        return out
+
+
+def _folder(folder: Path):
+    parts = [np.load(f) for f in sorted(folder.glob("*.npz"))]
+    parts = [p for p in parts if len(p["t_s"])]
+    if not parts:
+        raise SystemExit(f"{folder}: no labels")
+    return parts
+
+
+def _fit_of(spec: str):
+    """``DIR:GAIN`` -> (gain, the ridge map (λ 10) of DIR's labels, seeds averaged)."""
+    folder, _, gain = spec.rpartition(":")
+    parts = _folder(Path(folder))
+    obs = np.concatenate([p["obs"] for p in parts]).astype(np.float64)
+    labels = np.concatenate([p["labels"] for p in parts]).mean(1)
+    return float(gain), _ridge(obs, labels, 10.0)
+
+
+def _drive(keys, args):
+    """(the request's plan, the driving policy, its stepped run) at assist 0."""
     request = InbetweenRequest(keys, controller="policy", policy_file=args.policy,
                                kinematic_model_file=str(DEFAULT_KINEMATIC_FILE),
                                reference="kinematic")
-    driven = inbetween_result(run(request))
-    fall = driven.report.fall_times_s
     plan = prepare(request)
+    policy = plan.controller
+    if args.correct:
+        sigma = sampling_noise_rad(plan.humanoid, PlannerConfig())
+        policy = CorrectedPolicy(policy, [_fit_of(c) for c in args.correct], sigma)
+    return plan, policy, inbetween(keys, controller=policy, humanoid=plan.humanoid,
+                                   reference=plan.reference)
+
+
+def _keys(path: Path, seconds: float):
+    clip = without_bind_pose(load_bvh_clip(path).clip)
+    clip = clip.cut(0, min(clip.num_frames, int(round(seconds * clip.fps)) + 1))
+    return keys_every(clip, 1.0)
+
+
+def evaluate(paths: list[Path], args) -> None:
+    """Each clip's time to the (corrected) policy's fall, then the mean."""
+    times, falls = [], 0
+    for path in paths:
+        keys = _keys(path, args.seconds)
+        fall = _drive(keys, args)[2].report.fall_times_s
+        times.append(fall[0] if fall else float(keys.times_s[-1] - keys.times_s[0]))
+        falls += bool(fall)
+        print(f"{path.stem}: {'fell at' if fall else 'stood for'} {times[-1]:.2f} s", flush=True)
+    print(f"falls {falls}/{len(times)}, mean time to the fall or the end {np.mean(times):.2f} s")
+
+
+def label_clip(path: Path, args) -> dict:
+    import mujoco
+
+    keys = _keys(path, args.seconds)
+    plan, policy, driven = _drive(keys, args)
+    fall = driven.report.fall_times_s
     config = PlannerConfig(samples=args.samples, restarts=1, fall_restarts=0, key_retries=0,
                            max_backtracks=2, backtrack_growth=1.0, threads=args.threads)
-    planner = SamplingPlanner(plan.humanoid, config, guide_policy=plan.controller)
+    planner = SamplingPlanner(plan.humanoid, config, guide_policy=policy)
     inputs = planner_inputs(keys, planner, plan.humanoid, plan.reference)
     sampled = planner.sigma > 0
     end = int((fall[0] - BEFORE_FALL_S) * CONTROL_HZ) if fall else inputs.steps - SEGMENT_STEPS
@@ -108,9 +178,7 @@ def _ridge(x: np.ndarray, y: np.ndarray, lam: float):
 
 
 def fit(folder: Path) -> None:
-    files = sorted(folder.glob("*.npz"))
-    parts = [np.load(f) for f in files]
-    parts = [p for p in parts if len(p["t_s"])]
+    parts = _folder(folder)
     obs = np.concatenate([p["obs"] for p in parts]).astype(np.float64)
     lab = np.concatenate([p["labels"] for p in parts])
     clip = np.concatenate([np.full(len(p["t_s"]), i) for i, p in enumerate(parts)])
@@ -158,9 +226,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, default=550)
     ap.add_argument("--policy", default=None, help="ONNX policy (default: the bundled one)")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--correct", action="append", default=[], metavar="DIR:GAIN",
+                    help="add the ridge fit of DIR's labels × GAIN to the policy (repeatable: "
+                    "DAgger's rounds, each labelled on the policy corrected by the ones before)")
+    ap.add_argument("--evaluate", action="store_true",
+                    help="only run the (corrected) policy on the clips: time to its fall")
     args = ap.parse_args(argv)
     if args.fit:
         fit(args.fit)
+        return 0
+    if args.evaluate:
+        evaluate(args.clips, args)
         return 0
     if not args.out or not args.clips:
         ap.error("give clips and --out, or --fit DIR")

@@ -67,3 +67,37 @@ def test_the_improvement_label_is_the_cost_weighted_offset_of_each_state(tmp_pat
     assert str(got["label"]) == "improvement" and got["labels"].shape[1] == 2
     assert np.all(np.isfinite(got["labels"])) and np.abs(got["labels"]).max() > 0
     assert np.all(got["dead_ends"] == 0)
+
+
+def test_a_corrected_policy_adds_each_fit_times_its_gain_on_the_sampled_joints():
+    labels = _script()
+
+    class Constant:
+        observation = "tracking"
+
+        def act(self, obs, base_ctrl):
+            return np.zeros_like(base_ctrl)
+
+    sigma = sampling_noise_rad(default_humanoid(), PlannerConfig())
+    fits = [(2.0, lambda obs: np.ones((len(obs), int((sigma > 0).sum())))),
+            (0.5, lambda obs: -np.ones((len(obs), int((sigma > 0).sum()))))]
+    policy = labels.CorrectedPolicy(Constant(), fits, sigma)
+    out = policy.act(np.zeros((3, OBS_DIM)), np.zeros((3, len(sigma))))
+    np.testing.assert_allclose(out, np.broadcast_to(1.5 * sigma, out.shape))
+    assert policy.observation == "tracking"  # the rest is the inner policy's
+
+
+def test_evaluate_runs_the_corrected_policy_and_reports_its_time_to_the_fall(tmp_path, capsys):
+    labels = _script()
+    folder = tmp_path / "round1"
+    assert labels.main([str(BANDAI_WALK), "--out", str(folder), "--label", "improvement",
+                        "--candidates", "16", "--seconds", "2", "--every", "0.3"]) == 0
+    capsys.readouterr()
+    assert labels.main([str(BANDAI_WALK), "--evaluate", "--seconds", "2"]) == 0
+    plain = capsys.readouterr().out
+    assert labels.main([str(BANDAI_WALK), "--evaluate", "--seconds", "2",
+                        "--correct", f"{folder}:40"]) == 0
+    corrected = capsys.readouterr().out
+    assert "falls 1/1" in plain and "fell at 1.77 s" in plain  # the bundled policy, as labelled
+    assert corrected.startswith(BANDAI_WALK.stem) and "mean time to the fall" in corrected
+    assert corrected != plain
