@@ -41,12 +41,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from blender_addon.core.clip import load_bvh_clip  # noqa: E402
 from blender_addon.core.defaults import CONTROL_HZ  # noqa: E402
 from blender_addon.core.engine import inbetween, planner_inputs  # noqa: E402
-from blender_addon.core.features import features_from_datas  # noqa: E402
 from blender_addon.core.improvement import improvement  # noqa: E402
 from blender_addon.core.keyframes import keys_every  # noqa: E402
 from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE  # noqa: E402
 from blender_addon.core.motion import KeyframeError, without_bind_pose  # noqa: E402
-from blender_addon.core.observation import observe  # noqa: E402
 from blender_addon.core.planner import (  # noqa: E402
     PlannerConfig,
     SamplingPlanner,
@@ -54,7 +52,6 @@ from blender_addon.core.planner import (  # noqa: E402
 )
 from blender_addon.core.request import InbetweenRequest, prepare  # noqa: E402
 
-SEGMENT_STEPS = 3
 BEFORE_FALL_S = 0.4  # states this close to the policy's fall are lost: every plan dead-ends
 
 
@@ -83,13 +80,17 @@ def _folder(folder: Path):
     return parts
 
 
+def _stacked(parts) -> tuple[np.ndarray, np.ndarray]:
+    """The folder's observations [states, obs] and labels [states, seeds, coordinates]."""
+    return (np.concatenate([p["obs"] for p in parts]).astype(np.float64),
+            np.concatenate([p["labels"] for p in parts]))
+
+
 def _fit_of(spec: str):
     """``DIR:GAIN`` -> (gain, the ridge map (λ 10) of DIR's labels, seeds averaged)."""
     folder, _, gain = spec.rpartition(":")
-    parts = _folder(Path(folder))
-    obs = np.concatenate([p["obs"] for p in parts]).astype(np.float64)
-    labels = np.concatenate([p["labels"] for p in parts]).mean(1)
-    return float(gain), _ridge(obs, labels, 10.0)
+    obs, labels = _stacked(_folder(Path(folder)))
+    return float(gain), _ridge(obs, labels.mean(1), 10.0)
 
 
 def _drive(keys, args):
@@ -125,8 +126,6 @@ def evaluate(paths: list[Path], args) -> None:
 
 
 def label_clip(path: Path, args) -> dict:
-    import mujoco
-
     keys = _keys(path, args.seconds)
     plan, policy, driven = _drive(keys, args)
     fall = driven.report.fall_times_s
@@ -135,10 +134,10 @@ def label_clip(path: Path, args) -> dict:
     planner = SamplingPlanner(plan.humanoid, config, guide_policy=policy)
     inputs = planner_inputs(keys, planner, plan.humanoid, plan.reference)
     sampled = planner.sigma > 0
-    end = int((fall[0] - BEFORE_FALL_S) * CONTROL_HZ) if fall else inputs.steps - SEGMENT_STEPS
+    last = inputs.steps - config.segment_steps  # a window needs a whole segment
+    end = int((fall[0] - BEFORE_FALL_S) * CONTROL_HZ) if fall else last
     every = max(1, int(round(args.every * CONTROL_HZ)))
     horizon = int(round(args.horizon * CONTROL_HZ))
-    d = mujoco.MjData(planner.model)
     rows = {"t_s": [], "obs": [], "labels": [], "dead_ends": [], "wall_s": []}
     for k in range(every, end, every):
         t0 = time.perf_counter()
@@ -155,11 +154,8 @@ def label_clip(path: Path, args) -> dict:
                 offset = planned.offsets[0]
                 dead.append(len(planned.stats.dead_ends_s))
             labels.append(offset[sampled] / planner.sigma[sampled])
-        d.qpos[:], d.qvel[:] = driven.sim_qpos[k], driven.sim_qvel[k]
-        mujoco.mj_forward(planner.model, d)
-        guide = window["guide"]
-        feats = features_from_datas(planner.model, [d], planner.layout, guide.body_ids)
-        rows["obs"].append(observe(feats, guide.obs_keys, np.array([k / CONTROL_HZ]))[0])
+        state = planner.start_state(driven.sim_qpos[k], driven.sim_qvel[k])
+        rows["obs"].append(window["guide"].observation(state[None], 0)[0])
         rows["t_s"].append(k / CONTROL_HZ)
         rows["labels"].append(labels)
         rows["dead_ends"].append(dead)
@@ -179,8 +175,7 @@ def _ridge(x: np.ndarray, y: np.ndarray, lam: float):
 
 def fit(folder: Path) -> None:
     parts = _folder(folder)
-    obs = np.concatenate([p["obs"] for p in parts]).astype(np.float64)
-    lab = np.concatenate([p["labels"] for p in parts])
+    obs, lab = _stacked(parts)
     clip = np.concatenate([np.full(len(p["t_s"]), i) for i, p in enumerate(parts)])
     to_fall = np.concatenate([np.where(p["policy_fall_s"] > 0, p["policy_fall_s"] - p["t_s"],
                                        np.inf) for p in parts])

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from .planner import _Runner, key_masks
-from .planner_cost import Readings, reference_readings
+from .planner_cost import reference_readings
 
 
 def candidate_costs(planner, qpos0: np.ndarray, qvel0: np.ndarray, offsets: np.ndarray,
@@ -31,34 +31,26 @@ def candidate_costs(planner, qpos0: np.ndarray, qvel0: np.ndarray, offsets: np.n
     ref = reference_readings(planner.model, ref_qpos, ref_qvel)
     at_key, joints = key_masks(steps, key_steps, key_joints)
     runner = _Runner(planner, rollout, base_ctrl, ref, at_key, xfrc, joints, guide)
-    n, sub = len(offsets), planner.substeps
     try:
-        ctrl = np.repeat(runner._base(0, steps)[None], n, axis=0)
-        ctrl[:, :hold_steps * sub] += offsets[:, None]
-        if xfrc is not None:
-            ctrl = np.concatenate([ctrl, np.broadcast_to(xfrc[None], (n, *xfrc.shape))], -1)
-        start = np.repeat(planner.start_state(qpos0, qvel0)[None], n, axis=0)
-        if guide is not None:
-            state, sensors = runner._guided_rollout(start, ctrl, 0, steps)
-        else:
-            state, sensors = runner._rollout(start, ctrl)
+        ctrl = np.repeat(runner._base(0, steps)[None], len(offsets), axis=0)
+        ctrl[:, :hold_steps * planner.substeps] += offsets[:, None]
+        start = np.repeat(planner.start_state(qpos0, qvel0)[None], len(offsets), axis=0)
+        _, state, sim = runner.simulate(start, ctrl, 0)
         bad = runner._blew_up(state, start[:, 0])
     finally:
         runner.close()
-    ends = np.arange(steps) * sub + sub - 1
-    nq, nv = planner.model.nq, planner.model.nv
-    sim = Readings(state[:, ends, 1:1 + nq], state[:, ends, 1 + nq:1 + nq + nv], sensors[:, ends])
     return np.where(bad, np.inf, planner.cost(sim, ref, at_key, joints).sum(axis=1))
 
 
 def improvement(planner, qpos0: np.ndarray, qvel0: np.ndarray, candidates: int, seed: int,
-                hold_steps: int = 3, **window) -> np.ndarray:
-    """[nu] rad: the cost-weighted mean of ``candidates`` offsets from the state (0 where
-    every candidate blew up)."""
+                **window) -> np.ndarray:
+    """[nu] rad: the cost-weighted mean of ``candidates`` offsets held over the planner's
+    segment from the state (0 where every candidate blew up)."""
     rng = np.random.default_rng(seed)
     offsets = rng.standard_normal((candidates, len(planner.sigma))) * planner.sigma
     offsets[0] = 0.0
-    cost = candidate_costs(planner, qpos0, qvel0, offsets, hold_steps, **window)
+    cost = candidate_costs(planner, qpos0, qvel0, offsets, planner.config.segment_steps,
+                           **window)
     ok = np.isfinite(cost)
     if not ok.any():
         return np.zeros(len(planner.sigma))

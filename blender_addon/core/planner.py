@@ -221,7 +221,7 @@ class PlanResult:
     segment_cost: np.ndarray  # [segments] the committed chain's cost of each segment (no jerk)
     # [segments, nu] the committed chain's sampled offsets (rad) on its pass's base: the
     # correction the search chose over the reference's (or the guide's) PD targets
-    offsets: np.ndarray | None = None
+    offsets: np.ndarray
 
 
 @dataclass
@@ -494,6 +494,27 @@ class _Runner:
             states = state[:, -1]
         return np.concatenate(out_state, axis=1), np.concatenate(out_sensors, axis=1)
 
+    def simulate(self, states: np.ndarray, ctrl: np.ndarray, s0: int
+                 ) -> tuple[np.ndarray, np.ndarray, Readings]:
+        """Candidates from ``states`` [n, nstate] under PD targets ``ctrl`` [n, L × substeps,
+        nu] from control step ``s0``, the pushes (and the guide's corrections) added: (the
+        controls that replay them, the physics states, the readings after each control
+        step)."""
+        p, sub = self.p, self.p.substeps
+        n, length = len(ctrl), ctrl.shape[1] // sub
+        if self.xfrc is not None:
+            push = np.broadcast_to(self.xfrc[None, s0 * sub:(s0 + length) * sub],
+                                   (n, length * sub, self.xfrc.shape[1]))
+            ctrl = np.concatenate([ctrl, push], axis=-1)
+        if self.guide is not None:
+            state, sensors = self._guided_rollout(states, ctrl, s0, length)
+        else:
+            state, sensors = self._rollout(states, ctrl)
+        ends = np.arange(length) * sub + sub - 1
+        nq, nv = p.model.nq, p.model.nv
+        return ctrl, state, Readings(state[:, ends, 1:1 + nq], state[:, ends, 1 + nq:1 + nq + nv],
+                                     sensors[:, ends])
+
     def _search(self, beam: _Beam, s0: int, s1: int, samples: int, rng, stats) -> _Beam:
         p, sub = self.p, self.p.substeps
         n_beam = len(beam.state)
@@ -509,25 +530,14 @@ class _Runner:
         # the new offset is reached after ``offset_ramp_steps`` physics steps
         blend = np.minimum((np.arange(length * sub) + 1.0) / p.config.offset_ramp_steps, 1.0)
         ctrl = self._base(s0, s1)[None] + old[:, None] + blend[None, :, None] * (new - old)[:, None]
-        if self.xfrc is not None:
-            push = np.broadcast_to(self.xfrc[None, s0 * sub:s1 * sub],
-                                   (n, length * sub, self.xfrc.shape[1]))
-            ctrl = np.concatenate([ctrl, push], axis=-1)
-        if self.guide is not None:
-            state, sensors = self._guided_rollout(beam.state[parent], ctrl, s0, length)
-        else:
-            state, sensors = self._rollout(beam.state[parent], ctrl)
+        ctrl, state, sim = self.simulate(beam.state[parent], ctrl, s0)
+        qpos, qvel = sim.qpos, sim.qvel
         stats.samples += n
         stats.physics_steps += n * length * sub
-        ends = np.arange(length) * sub + sub - 1
-        nq, nv = p.model.nq, p.model.nv
-        qpos = state[:, ends, 1:1 + nq]
-        qvel = state[:, ends, 1 + nq:1 + nq + nv]
-        sim = Readings(qpos, qvel, sensors[:, ends])
         ref = Readings(self.ref.qpos[s0:s1], self.ref.qvel[s0:s1], self.ref.sensors[s0:s1])
         joints = None if self.key_joints is None else self.key_joints[s0:s1]
         step_cost = p.cost(sim, ref, self.at_key[s0:s1], joints)
-        bodies = sensors[:, ends, p.sensors.bodies]
+        bodies = sim.sensors[:, :, p.sensors.bodies]
         tail = np.concatenate([beam.tail[parent], bodies], axis=1)[:, -3:]
         track = step_cost.sum(axis=1)
         if self.jerk > 0:

@@ -46,17 +46,21 @@ class PolicyGuide:
             self.datas.append(self._mj.MjData(self.model))
         return self.datas[:n]
 
-    def residual(self, states: np.ndarray, step: int) -> np.ndarray:
-        """The policy's correction at the plan's control step ``step`` from each of ``states``
-        [B, nstate] (full physics states, as ``mujoco.rollout`` takes them)."""
+    def observation(self, states: np.ndarray, step: int) -> np.ndarray:
+        """[B, obs]: what the policy observes at the plan's control step ``step`` in each of
+        ``states`` [B, nstate] (full physics states, as ``mujoco.rollout`` takes them)."""
         mj = self._mj
-        step = step + self.step0
         datas = self._datas(len(states))
         for d, s in zip(datas, states):
             mj.mj_setState(self.model, d, s, self.spec)
             mj.mj_forward(self.model, d)
         feats = features_from_datas(self.model, datas, self.layout, self.body_ids)
-        obs = observe(feats, self.obs_keys, np.full(len(states), step / CONTROL_HZ))
+        return observe(feats, self.obs_keys, np.full(len(states), (step + self.step0) / CONTROL_HZ))
+
+    def residual(self, states: np.ndarray, step: int) -> np.ndarray:
+        """The policy's correction at the plan's control step ``step`` from each of ``states``."""
+        obs = self.observation(states, step)
+        step = step + self.step0
         base = np.broadcast_to(self.base[step], (len(states), self.base.shape[1]))
         self.evaluations += len(states)
         return self.policy.act(obs, base) - base
