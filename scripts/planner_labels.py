@@ -6,6 +6,7 @@ them the state decides.
         [--samples 550] [--policy FILE] [--threads 1]
     python scripts/planner_labels.py --fit DIR
     python scripts/planner_labels.py CLIP.bvh ... --evaluate [--correct DIR:GAIN ...]
+    python scripts/planner_labels.py --export FILE.onnx --correct DIR:GAIN ...
 
 Per clip (keys every 1 s, the learned reference, assist 0): the policy drives the body; from
 every ``--every`` s of its run until 0.4 s before its fall, the planner, guided by the same
@@ -20,7 +21,7 @@ are skipped, so a run resumes.
 ``--correct DIR:GAIN`` (repeatable) drives and guides with the policy plus a ridge fit of
 DIR's labels × GAIN: label the corrected policy's own states and fit again, and that is
 DAgger's loop; ``--evaluate`` only runs the (corrected) policy on the clips and prints the time
-to its fall.
+to its fall; ``--export`` writes it as one policy file (the fits folded into the graph).
 
 ``--fit`` reads them all: the labels' power (1 = the sampling noise), the part two seeds
 share (the state-decided part; the rest is the search's chance), and a ridge regression from
@@ -39,7 +40,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from blender_addon.core.clip import load_bvh_clip  # noqa: E402
-from blender_addon.core.defaults import CONTROL_HZ  # noqa: E402
+from blender_addon.core.defaults import (  # noqa: E402
+    CONTROL_HZ,
+    DEFAULT_POLICY_FILE,
+    default_humanoid,
+)
 from blender_addon.core.engine import inbetween, planner_inputs  # noqa: E402
 from blender_addon.core.improvement import improvement  # noqa: E402
 from blender_addon.core.keyframes import keys_every  # noqa: E402
@@ -51,46 +56,16 @@ from blender_addon.core.planner import (  # noqa: E402
     sampling_noise_rad,
 )
 from blender_addon.core.request import InbetweenRequest, prepare  # noqa: E402
+from trainer.correction import (  # noqa: E402
+    CorrectedPolicy,
+    export_corrected,
+    label_parts,
+    parse_correction,
+    ridge_fit,
+    stacked,
+)
 
 BEFORE_FALL_S = 0.4  # states this close to the policy's fall are lost: every plan dead-ends
-
-
-class CorrectedPolicy:
-    """A policy whose PD targets get each ridge fit of earlier labels × its gain added (in
-    units of the sampling noise, on the sampled joints): a round of DAgger's loop."""
-
-    def __init__(self, inner, fits: list, sigma: np.ndarray):
-        self.inner, self.fits, self.sigma, self.sampled = inner, fits, sigma, sigma > 0
-
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
-    def act(self, obs: np.ndarray, base_ctrl: np.ndarray) -> np.ndarray:
-        out = np.array(self.inner.act(obs, base_ctrl), dtype=np.float64)
-        for gain, predict in self.fits:
-            out[:, self.sampled] += gain * predict(obs) * self.sigma[self.sampled]
-        return out
-
-
-def _folder(folder: Path):
-    parts = [np.load(f) for f in sorted(folder.glob("*.npz"))]
-    parts = [p for p in parts if len(p["t_s"])]
-    if not parts:
-        raise SystemExit(f"{folder}: no labels")
-    return parts
-
-
-def _stacked(parts) -> tuple[np.ndarray, np.ndarray]:
-    """The folder's observations [states, obs] and labels [states, seeds, coordinates]."""
-    return (np.concatenate([p["obs"] for p in parts]).astype(np.float64),
-            np.concatenate([p["labels"] for p in parts]))
-
-
-def _fit_of(spec: str):
-    """``DIR:GAIN`` -> (gain, the ridge map (λ 10) of DIR's labels, seeds averaged)."""
-    folder, _, gain = spec.rpartition(":")
-    obs, labels = _stacked(_folder(Path(folder)))
-    return float(gain), _ridge(obs, labels.mean(1), 10.0)
 
 
 def _drive(keys, args):
@@ -102,7 +77,7 @@ def _drive(keys, args):
     policy = plan.controller
     if args.correct:
         sigma = sampling_noise_rad(plan.humanoid, PlannerConfig())
-        policy = CorrectedPolicy(policy, [_fit_of(c) for c in args.correct], sigma)
+        policy = CorrectedPolicy(policy, [parse_correction(c) for c in args.correct], sigma)
     return plan, policy, inbetween(keys, controller=policy, humanoid=plan.humanoid,
                                    reference=plan.reference)
 
@@ -123,6 +98,20 @@ def evaluate(paths: list[Path], args) -> None:
         falls += bool(fall)
         print(f"{path.stem}: {'fell at' if fall else 'stood for'} {times[-1]:.2f} s", flush=True)
     print(f"falls {falls}/{len(times)}, mean time to the fall or the end {np.mean(times):.2f} s")
+
+
+def export(args) -> None:
+    """The corrected policy as one ONNX file (``trainer.correction.export_corrected``)."""
+    if not args.correct:
+        raise SystemExit("--export needs one --correct DIR:GAIN or more")
+    policy_file = Path(args.policy) if args.policy else DEFAULT_POLICY_FILE
+    obs = np.concatenate([stacked(label_parts(Path(c.rpartition(":")[0])))[0]
+                          for c in args.correct])
+    done = export_corrected(policy_file, [parse_correction(c) for c in args.correct],
+                            sampling_noise_rad(default_humanoid(), PlannerConfig()),
+                            args.export, obs)
+    print(f"wrote {done['path']}: correction rms {done['correction_rms']:.4f} (action units) "
+          f"on {len(obs)} labelled states, ONNX parity {done['parity_max_abs']:.2g}")
 
 
 def label_clip(path: Path, args) -> dict:
@@ -166,16 +155,9 @@ def label_clip(path: Path, args) -> dict:
             "seeds": np.asarray(args.seeds), "label": np.asarray(args.label)}
 
 
-def _ridge(x: np.ndarray, y: np.ndarray, lam: float):
-    mean, scale, ym = x.mean(0), x.std(0) + 1e-6, y.mean(0)
-    z = (x - mean) / scale
-    w = np.linalg.solve(z.T @ z + lam * len(z) * np.eye(z.shape[1]), z.T @ (y - ym))
-    return lambda xn: ((xn - mean) / scale) @ w + ym
-
-
 def fit(folder: Path) -> None:
-    parts = _folder(folder)
-    obs, lab = _stacked(parts)
+    parts = label_parts(folder)
+    obs, lab = stacked(parts)
     clip = np.concatenate([np.full(len(p["t_s"]), i) for i, p in enumerate(parts)])
     to_fall = np.concatenate([np.where(p["policy_fall_s"] > 0, p["policy_fall_s"] - p["t_s"],
                                        np.inf) for p in parts])
@@ -197,7 +179,7 @@ def fit(folder: Path) -> None:
         err = total = 0.0
         for c in np.unique(clip):
             train, test = clip != c, clip == c
-            predicted = _ridge(obs[train], lab[train].mean(1), lam)(obs[test])
+            predicted = ridge_fit(obs[train], lab[train].mean(1), lam).predict(obs[test])
             err += float(np.sum((lab[test] - predicted[:, None]) ** 2))
             total += float(np.sum(lab[test] ** 2))
         print(f"  ridge λ {lam:g}, held-out clips: R² {1 - err / total:+.3f} of one seed's label "
@@ -226,9 +208,14 @@ def main(argv: list[str] | None = None) -> int:
                     "DAgger's rounds, each labelled on the policy corrected by the ones before)")
     ap.add_argument("--evaluate", action="store_true",
                     help="only run the (corrected) policy on the clips: time to its fall")
+    ap.add_argument("--export", type=Path, metavar="FILE.onnx",
+                    help="write the policy with the --correct fits folded into its graph")
     args = ap.parse_args(argv)
     if args.fit:
         fit(args.fit)
+        return 0
+    if args.export:
+        export(args)
         return 0
     if args.evaluate:
         evaluate(args.clips, args)

@@ -69,24 +69,6 @@ def test_the_improvement_label_is_the_cost_weighted_offset_of_each_state(tmp_pat
     assert np.all(got["dead_ends"] == 0)
 
 
-def test_a_corrected_policy_adds_each_fit_times_its_gain_on_the_sampled_joints():
-    labels = _script()
-
-    class Constant:
-        observation = "tracking"
-
-        def act(self, obs, base_ctrl):
-            return np.zeros_like(base_ctrl)
-
-    sigma = sampling_noise_rad(default_humanoid(), PlannerConfig())
-    fits = [(2.0, lambda obs: np.ones((len(obs), int((sigma > 0).sum())))),
-            (0.5, lambda obs: -np.ones((len(obs), int((sigma > 0).sum()))))]
-    policy = labels.CorrectedPolicy(Constant(), fits, sigma)
-    out = policy.act(np.zeros((3, OBS_DIM)), np.zeros((3, len(sigma))))
-    np.testing.assert_allclose(out, np.broadcast_to(1.5 * sigma, out.shape))
-    assert policy.observation == "tracking"  # the rest is the inner policy's
-
-
 def test_evaluate_runs_the_corrected_policy_and_reports_its_time_to_the_fall(tmp_path, capsys):
     labels = _script()
     folder = tmp_path / "round1"

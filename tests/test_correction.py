@@ -1,0 +1,98 @@
+"""trainer/correction.py: DAgger's ridge corrections, on a policy and folded into its ONNX."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from blender_addon.core.contract import PolicyError
+from blender_addon.core.defaults import DEFAULT_POLICY_FILE, default_humanoid
+from blender_addon.core.observation import OBS_DIM
+from blender_addon.core.planner import PlannerConfig, sampling_noise_rad
+from blender_addon.core.request import load_policy
+from trainer.correction import (
+    CorrectedPolicy,
+    LinearFit,
+    correction_affine,
+    export_corrected,
+    ridge_fit,
+)
+from trainer.errors import CheckpointError
+
+SIGMA = sampling_noise_rad(default_humanoid(), PlannerConfig())
+SAMPLED = int((SIGMA > 0).sum())
+
+
+def _planted(rng, n=400, dim=OBS_DIM):
+    x = rng.normal(size=(n, dim)) * rng.uniform(0.1, 3.0, dim) + rng.normal(size=dim)
+    w = np.zeros((dim, SAMPLED))
+    w[:5] = rng.normal(size=(5, SAMPLED))
+    return x, x @ w + 0.3
+
+
+def test_a_ridge_fit_recovers_a_planted_map_and_its_affine_form_is_the_same_map():
+    rng = np.random.default_rng(0)
+    x, y = _planted(rng)
+    fit = ridge_fit(x, y, lam=1e-6)
+    np.testing.assert_allclose(fit.predict(x), y, atol=1e-4)
+    a, c = fit.affine()
+    probe = rng.normal(size=(7, OBS_DIM))
+    np.testing.assert_allclose(probe @ a + c, fit.predict(probe), atol=1e-9)
+    shrunk = ridge_fit(x, y, lam=10.0).predict(x)  # λ per state shrinks towards the mean label
+    assert np.std(shrunk) < 0.5 * np.std(fit.predict(x))
+
+
+def test_a_corrected_policy_adds_each_fit_times_its_gain_on_the_sampled_joints():
+    class Zero:
+        observation = "tracking"
+
+        def act(self, obs, base_ctrl):
+            return np.zeros_like(base_ctrl)
+
+    def constant(value):
+        return LinearFit(np.zeros(OBS_DIM), np.ones(OBS_DIM), np.zeros((OBS_DIM, SAMPLED)),
+                         np.full(SAMPLED, value))
+
+    policy = CorrectedPolicy(Zero(), [(2.0, constant(1.0)), (0.5, constant(-1.0))], SIGMA)
+    out = policy.act(np.zeros((3, OBS_DIM)), np.zeros((3, len(SIGMA))))
+    np.testing.assert_allclose(out, np.broadcast_to(1.5 * SIGMA, out.shape))
+    assert policy.observation == "tracking"  # the rest is the inner policy's
+    a, c = correction_affine([(2.0, constant(1.0)), (0.5, constant(-1.0))], SIGMA, 0.5)
+    np.testing.assert_allclose(c, 3.0 * SIGMA)  # in action units: PD targets / action_scale
+    assert not a.any()
+
+
+def test_the_exported_file_runs_as_the_corrected_policy_through_the_add_ons_loader(tmp_path):
+    rng = np.random.default_rng(1)
+    bundled = load_policy(None)
+    obs = rng.normal(size=(64, OBS_DIM)) * 0.5
+    fits = [(3.0, ridge_fit(obs, rng.normal(size=(64, SAMPLED)) * 0.2)),
+            (1.0, ridge_fit(obs, rng.normal(size=(64, SAMPLED)) * 0.2))]
+    out = tmp_path / "corrected.onnx"
+    done = export_corrected(DEFAULT_POLICY_FILE, fits, SIGMA, out, obs)
+    assert done["parity_max_abs"] < 1e-4 and done["correction_rms"] > 1e-3
+    exported = load_policy(str(out))  # the add-on's own checks pass: spec, names, sizes
+    assert "ridge fits of planner labels (gains 3, 1)" in exported.spec.notes
+    base = rng.normal(size=(64, len(SIGMA))) * 0.1
+    expected = CorrectedPolicy(bundled, fits, SIGMA).act(obs, base)
+    np.testing.assert_allclose(exported.act(obs, base), expected, atol=1e-4)
+    assert np.abs(exported.act(obs, base) - bundled.act(obs, base)).max() > 1e-2
+    assert exported.velocity_lead_s == bundled.velocity_lead_s
+    assert exported.reference == bundled.reference
+
+
+def test_a_correction_of_another_size_or_a_file_without_a_spec_is_refused(tmp_path):
+    obs = np.random.default_rng(2).normal(size=(32, OBS_DIM - 1))
+    fits = [(1.0, ridge_fit(obs, obs[:, :SAMPLED]))]
+    with pytest.raises(CheckpointError, match="takes 598 observations"):
+        export_corrected(DEFAULT_POLICY_FILE, fits, SIGMA, tmp_path / "x.onnx", obs)
+    assert not (tmp_path / "x.onnx").exists()
+    import onnx
+
+    bare = onnx.load(str(DEFAULT_POLICY_FILE))
+    del bare.metadata_props[:]
+    onnx.save(bare, str(tmp_path / "bare.onnx"))
+    with pytest.raises(CheckpointError, match="no policy spec"):
+        export_corrected(tmp_path / "bare.onnx", fits, SIGMA, tmp_path / "y.onnx", obs)
+    with pytest.raises(PolicyError):  # what the add-on would say of the bare file
+        load_policy(str(tmp_path / "bare.onnx"))
