@@ -218,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
         export(args)
         return 0
     if args.evaluate:
+        if not args.clips:
+            ap.error("--evaluate needs clips")
         evaluate(args.clips, args)
         return 0
     if not args.out or not args.clips:

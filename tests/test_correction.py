@@ -57,9 +57,9 @@ def test_a_corrected_policy_adds_each_fit_times_its_gain_on_the_sampled_joints()
     out = policy.act(np.zeros((3, OBS_DIM)), np.zeros((3, len(SIGMA))))
     np.testing.assert_allclose(out, np.broadcast_to(1.5 * SIGMA, out.shape))
     assert policy.observation == "tracking"  # the rest is the inner policy's
-    a, c = correction_affine([(2.0, constant(1.0)), (0.5, constant(-1.0))], SIGMA, 0.5)
+    *_, w, c = correction_affine([(2.0, constant(1.0)), (0.5, constant(-1.0))], SIGMA, 0.5)
     np.testing.assert_allclose(c, 3.0 * SIGMA)  # in action units: PD targets / action_scale
-    assert not a.any()
+    assert not w.any()
 
 
 def test_the_exported_file_runs_as_the_corrected_policy_through_the_add_ons_loader(tmp_path):

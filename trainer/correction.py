@@ -93,17 +93,20 @@ class CorrectedPolicy:
 
 
 def correction_affine(fits: list, sigma: np.ndarray, action_scale: float):
-    """(A [obs, nu], c [nu]) in the policy's action units: the sum of ``gain × fit × σ``."""
+    """(mean, scale, W [obs, nu], c [nu]) in the policy's action units: the sum of
+    ``gain × fit × σ`` is ``((obs - mean) / scale) @ W + c``, standardised by the first fit's
+    statistics so that float32 keeps it (raw-unit weights of near-constant inputs are huge)."""
     sampled = sigma > 0
     a_sum = c_sum = 0.0
     for gain, fit in fits:
         a, c = fit.affine()
         a_sum, c_sum = a_sum + gain * a, c_sum + gain * c
-    a_full = np.zeros((fits[0][1].mean.shape[0], sigma.shape[0]))
+    mean, scale = fits[0][1].mean, fits[0][1].scale
+    w_full = np.zeros((mean.shape[0], sigma.shape[0]))
     c_full = np.zeros(sigma.shape[0])
-    a_full[:, sampled] = a_sum * sigma[sampled] / action_scale
-    c_full[sampled] = c_sum * sigma[sampled] / action_scale
-    return a_full, c_full
+    w_full[:, sampled] = scale[:, None] * a_sum * sigma[sampled] / action_scale
+    c_full[sampled] = (c_sum + mean @ a_sum) * sigma[sampled] / action_scale
+    return mean, scale, w_full, c_full
 
 
 def export_corrected(policy_file: Path, fits: list, sigma: np.ndarray, out: Path,
@@ -123,17 +126,19 @@ def export_corrected(policy_file: Path, fits: list, sigma: np.ndarray, out: Path
     if METADATA_KEY not in meta:
         raise CheckpointError(f"{policy_file} has no policy spec in its metadata")
     spec = PolicySpec.from_json(meta[METADATA_KEY])
-    a, c = correction_affine(fits, sigma, spec.action_scale)
-    if a.shape != (spec.obs_dim, spec.action_dim):
-        raise CheckpointError(f"the labels' correction is {a.shape}, the policy takes "
+    mean, scale, w, c = correction_affine(fits, sigma, spec.action_scale)
+    if w.shape != (spec.obs_dim, spec.action_dim):
+        raise CheckpointError(f"the labels' correction is {w.shape}, the policy takes "
                               f"{spec.obs_dim} observations to {spec.action_dim} actions")
     graph = model.graph
     for node in graph.node:
         node.output[:] = ["actions_uncorrected" if o == OUTPUT_NAME else o for o in node.output]
-    graph.initializer.extend([numpy_helper.from_array(a.astype(np.float32), "correction_a"),
-                              numpy_helper.from_array(c.astype(np.float32), "correction_c")])
+    graph.initializer.extend([numpy_helper.from_array(v.astype(np.float32), f"correction_{n}")
+                              for n, v in (("mean", mean), ("scale", scale), ("w", w), ("c", c))])
     graph.node.extend([
-        helper.make_node("MatMul", [INPUT_NAME, "correction_a"], ["correction_lin"]),
+        helper.make_node("Sub", [INPUT_NAME, "correction_mean"], ["correction_centred"]),
+        helper.make_node("Div", ["correction_centred", "correction_scale"], ["correction_z"]),
+        helper.make_node("MatMul", ["correction_z", "correction_w"], ["correction_lin"]),
         helper.make_node("Add", ["correction_lin", "correction_c"], ["correction"]),
         helper.make_node("Add", ["actions_uncorrected", "correction"], [OUTPUT_NAME])])
     gains = ", ".join(f"{g:g}" for g, _ in fits)
@@ -147,7 +152,7 @@ def export_corrected(policy_file: Path, fits: list, sigma: np.ndarray, out: Path
     obs32 = np.asarray(obs_batch, dtype=np.float32)
     base = open_onnx_session(Path(policy_file), CheckpointError, "policy")[0].run(
         [OUTPUT_NAME], {INPUT_NAME: obs32})[0]
-    expected = base + obs32.astype(np.float64) @ a + c
+    expected = base + ((obs32.astype(np.float64) - mean) / scale) @ w + c
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
         final = Path(tmp) / "policy.onnx"
         onnx.save(model, str(final))
