@@ -77,7 +77,8 @@ def _drive(keys, args):
     policy = plan.controller
     if args.correct:
         sigma = sampling_noise_rad(plan.humanoid, PlannerConfig())
-        policy = CorrectedPolicy(policy, [parse_correction(c) for c in args.correct], sigma)
+        fits = [parse_correction(c, args.z_clip) for c in args.correct]
+        policy = CorrectedPolicy(policy, fits, sigma)
     return plan, policy, inbetween(keys, controller=policy, humanoid=plan.humanoid,
                                    reference=plan.reference)
 
@@ -107,7 +108,7 @@ def export(args) -> None:
     policy_file = Path(args.policy) if args.policy else DEFAULT_POLICY_FILE
     obs = np.concatenate([stacked(label_parts(Path(c.rpartition(":")[0])))[0]
                           for c in args.correct])
-    done = export_corrected(policy_file, [parse_correction(c) for c in args.correct],
+    done = export_corrected(policy_file, [parse_correction(c, args.z_clip) for c in args.correct],
                             sampling_noise_rad(default_humanoid(), PlannerConfig()),
                             args.export, obs)
     print(f"wrote {done['path']}: correction rms {done['correction_rms']:.4f} (action units) "
@@ -206,6 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--correct", action="append", default=[], metavar="DIR:GAIN",
                     help="add the ridge fit of DIR's labels × GAIN to the policy (repeatable: "
                     "DAgger's rounds, each labelled on the policy corrected by the ones before)")
+    ap.add_argument("--z-clip", type=float, default=0.0, metavar="SD",
+                    help="clip each fit's standardised inputs at ±SD (0: no clip)")
     ap.add_argument("--evaluate", action="store_true",
                     help="only run the (corrected) policy on the clips: time to its fall")
     ap.add_argument("--export", type=Path, metavar="FILE.onnx",

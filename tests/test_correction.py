@@ -13,7 +13,7 @@ from blender_addon.core.request import load_policy
 from trainer.correction import (
     CorrectedPolicy,
     LinearFit,
-    correction_affine,
+    correction_terms,
     export_corrected,
     ridge_fit,
 )
@@ -35,9 +35,11 @@ def test_a_ridge_fit_recovers_a_planted_map_and_its_affine_form_is_the_same_map(
     x, y = _planted(rng)
     fit = ridge_fit(x, y, lam=1e-6)
     np.testing.assert_allclose(fit.predict(x), y, atol=1e-4)
-    a, c = fit.affine()
-    probe = rng.normal(size=(7, OBS_DIM))
-    np.testing.assert_allclose(probe @ a + c, fit.predict(probe), atol=1e-9)
+    clipped = ridge_fit(x, y, lam=1e-6, z_clip=2.0)
+    far = x[:3] + 50 * x.std(0)  # every input 50 sd out: the clipped fit sees it at +2 sd
+    at_edge = clipped.mean + 2.0 * clipped.scale
+    np.testing.assert_allclose(clipped.predict(far), clipped.predict(at_edge[None].repeat(3, 0)))
+    assert np.abs(fit.predict(far)).max() > 10 * np.abs(clipped.predict(far)).max()
     shrunk = ridge_fit(x, y, lam=10.0).predict(x)  # λ per state shrinks towards the mean label
     assert np.std(shrunk) < 0.5 * np.std(fit.predict(x))
 
@@ -57,22 +59,27 @@ def test_a_corrected_policy_adds_each_fit_times_its_gain_on_the_sampled_joints()
     out = policy.act(np.zeros((3, OBS_DIM)), np.zeros((3, len(SIGMA))))
     np.testing.assert_allclose(out, np.broadcast_to(1.5 * SIGMA, out.shape))
     assert policy.observation == "tracking"  # the rest is the inner policy's
-    *_, w, c = correction_affine([(2.0, constant(1.0)), (0.5, constant(-1.0))], SIGMA, 0.5)
-    np.testing.assert_allclose(c, 3.0 * SIGMA)  # in action units: PD targets / action_scale
-    assert not w.any()
+    terms = correction_terms([(2.0, constant(1.0)), (0.5, constant(-1.0))], SIGMA, 0.5)
+    # in action units: PD targets / action_scale
+    np.testing.assert_allclose(terms[0][3] + terms[1][3], 3.0 * SIGMA)
+    assert not any(t[2].any() for t in terms)
 
 
-def test_the_exported_file_runs_as_the_corrected_policy_through_the_add_ons_loader(tmp_path):
+@pytest.mark.parametrize("z_clip", [0.0, 3.0])
+def test_the_exported_file_runs_as_the_corrected_policy_through_the_add_ons_loader(tmp_path,
+                                                                                   z_clip):
     rng = np.random.default_rng(1)
     bundled = load_policy(None)
     obs = rng.normal(size=(64, OBS_DIM)) * 0.5
-    fits = [(3.0, ridge_fit(obs, rng.normal(size=(64, SAMPLED)) * 0.2)),
-            (1.0, ridge_fit(obs, rng.normal(size=(64, SAMPLED)) * 0.2))]
+    fits = [(3.0, ridge_fit(obs, rng.normal(size=(64, SAMPLED)) * 0.2, z_clip=z_clip)),
+            (1.0, ridge_fit(obs, rng.normal(size=(64, SAMPLED)) * 0.2, z_clip=z_clip))]
+    obs[:8] *= 20  # far outside the fitted states: where the clip acts
     out = tmp_path / "corrected.onnx"
     done = export_corrected(DEFAULT_POLICY_FILE, fits, SIGMA, out, obs)
     assert done["parity_max_abs"] < 1e-4 and done["correction_rms"] > 1e-3
     exported = load_policy(str(out))  # the add-on's own checks pass: spec, names, sizes
-    assert "ridge fits of planner labels (gains 3, 1)" in exported.spec.notes
+    assert "ridge fits of planner labels (gains 3, 1" in exported.spec.notes
+    assert ("clipped at ±3 sd" in exported.spec.notes) == (z_clip > 0)
     base = rng.normal(size=(64, len(SIGMA))) * 0.1
     expected = CorrectedPolicy(bundled, fits, SIGMA).act(obs, base)
     np.testing.assert_allclose(exported.act(obs, base), expected, atol=1e-4)

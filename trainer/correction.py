@@ -2,9 +2,10 @@
 states (``scripts/planner_labels.py``), added to its PD targets, and folded into its ONNX file.
 
 A label is an offset in units of the planner's sampling noise σ on the sampled coordinates, so a
-fit's PD-target correction is ``gain × fit(obs) × σ``. Every fit is affine in the observation,
-and so is their sum: ``export_corrected`` writes the policy's graph with that one affine map
-added after its action clip, so the add-on runs the corrected policy as any other policy file.
+fit's PD-target correction is ``gain × fit(obs) × σ``. Every fit is affine in the (optionally
+clipped) standardised observation: ``export_corrected`` writes the policy's graph with each
+fit's map added after its action clip, so the add-on runs the corrected policy as any other
+policy file.
 numpy only; onnx is imported by the export alone.
 """
 
@@ -25,30 +26,32 @@ PARITY_TOL = 1e-4  # ONNX Runtime (float32) against the float64 correction, in a
 
 @dataclass(frozen=True)
 class LinearFit:
-    """``predict(obs) = ((obs - mean) / scale) @ weight + bias``: labels [N, coordinates]."""
+    """``predict(obs) = clip((obs - mean) / scale) @ weight + bias``: labels [N, coordinates].
+    ``z_clip`` > 0 bounds each standardised input to ±z_clip, so inputs far outside the labelled
+    states (another skeleton's clips) cannot drive the correction without bound."""
 
     mean: np.ndarray
     scale: np.ndarray
     weight: np.ndarray
     bias: np.ndarray
+    z_clip: float = 0.0
+
+    def standardised(self, obs: np.ndarray) -> np.ndarray:
+        z = (np.asarray(obs, dtype=np.float64) - self.mean) / self.scale
+        return np.clip(z, -self.z_clip, self.z_clip) if self.z_clip > 0 else z
 
     def predict(self, obs: np.ndarray) -> np.ndarray:
-        return ((np.asarray(obs, dtype=np.float64) - self.mean) / self.scale) @ self.weight \
-            + self.bias
-
-    def affine(self) -> tuple[np.ndarray, np.ndarray]:
-        """(A [obs, coordinates], c): ``predict(obs) == obs @ A + c``."""
-        a = self.weight / self.scale[:, None]
-        return a, self.bias - self.mean @ a
+        return self.standardised(obs) @ self.weight + self.bias
 
 
-def ridge_fit(x: np.ndarray, y: np.ndarray, lam: float = RIDGE_LAMBDA) -> LinearFit:
+def ridge_fit(x: np.ndarray, y: np.ndarray, lam: float = RIDGE_LAMBDA,
+              z_clip: float = 0.0) -> LinearFit:
     """Ridge regression on standardised inputs, λ per state (so it does not scale with N)."""
     x = np.asarray(x, dtype=np.float64)
     mean, scale, ym = x.mean(0), x.std(0) + 1e-6, y.mean(0)
     z = (x - mean) / scale
     w = np.linalg.solve(z.T @ z + lam * len(z) * np.eye(z.shape[1]), z.T @ (y - ym))
-    return LinearFit(mean, scale, w, ym)
+    return LinearFit(mean, scale, w, ym, z_clip)
 
 
 def label_parts(folder: Path) -> list:
@@ -66,13 +69,13 @@ def stacked(parts) -> tuple[np.ndarray, np.ndarray]:
             np.concatenate([p["labels"] for p in parts]))
 
 
-def parse_correction(spec: str) -> tuple[float, LinearFit]:
+def parse_correction(spec: str, z_clip: float = 0.0) -> tuple[float, LinearFit]:
     """``DIR:GAIN`` -> (gain, the ridge fit of DIR's labels, seeds averaged)."""
     folder, _, gain = spec.rpartition(":")
     if not folder:
         raise SystemExit(f"--correct {spec!r}: expected FOLDER:GAIN")
     obs, labels = stacked(label_parts(Path(folder)))
-    return float(gain), ridge_fit(obs, labels.mean(1))
+    return float(gain), ridge_fit(obs, labels.mean(1), z_clip=z_clip)
 
 
 class CorrectedPolicy:
@@ -92,21 +95,32 @@ class CorrectedPolicy:
         return out
 
 
-def correction_affine(fits: list, sigma: np.ndarray, action_scale: float):
-    """(mean, scale, W [obs, nu], c [nu]) in the policy's action units: the sum of
-    ``gain × fit × σ`` is ``((obs - mean) / scale) @ W + c``, standardised by the first fit's
-    statistics so that float32 keeps it (raw-unit weights of near-constant inputs are huge)."""
+def correction_terms(fits: list, sigma: np.ndarray, action_scale: float) -> list:
+    """Per fit (mean, scale, W [obs, nu], c [nu]) in the policy's action units: ``gain × fit ×
+    σ / action_scale`` is ``clip((obs - mean) / scale) @ W + c`` (the standardised form keeps
+    float32 exact where a near-constant input's raw-unit weight would be huge)."""
     sampled = sigma > 0
-    a_sum = c_sum = 0.0
+    terms = []
     for gain, fit in fits:
-        a, c = fit.affine()
-        a_sum, c_sum = a_sum + gain * a, c_sum + gain * c
-    mean, scale = fits[0][1].mean, fits[0][1].scale
-    w_full = np.zeros((mean.shape[0], sigma.shape[0]))
-    c_full = np.zeros(sigma.shape[0])
-    w_full[:, sampled] = scale[:, None] * a_sum * sigma[sampled] / action_scale
-    c_full[sampled] = (c_sum + mean @ a_sum) * sigma[sampled] / action_scale
-    return mean, scale, w_full, c_full
+        w = np.zeros((fit.mean.shape[0], sigma.shape[0]))
+        c = np.zeros(sigma.shape[0])
+        w[:, sampled] = gain * fit.weight * sigma[sampled] / action_scale
+        c[sampled] = gain * fit.bias * sigma[sampled] / action_scale
+        terms.append((fit.mean, fit.scale, w, c))
+    return terms
+
+
+def _term_nodes(i: int, z_clip: float) -> list:
+    from onnx import helper
+
+    n = f"correction{i}_"
+    nodes = [helper.make_node("Sub", [INPUT_NAME, n + "mean"], [n + "centred"]),
+             helper.make_node("Div", [n + "centred", n + "scale"], [n + "z"])]
+    if z_clip > 0:
+        nodes.append(helper.make_node("Clip", [n + "z", n + "lo", n + "hi"], [n + "zc"]))
+    return nodes + [helper.make_node("MatMul", [n + ("zc" if z_clip > 0 else "z"), n + "w"],
+                                     [n + "lin"]),
+                    helper.make_node("Add", [n + "lin", n + "c"], [n + "out"])]
 
 
 def export_corrected(policy_file: Path, fits: list, sigma: np.ndarray, out: Path,
@@ -126,24 +140,30 @@ def export_corrected(policy_file: Path, fits: list, sigma: np.ndarray, out: Path
     if METADATA_KEY not in meta:
         raise CheckpointError(f"{policy_file} has no policy spec in its metadata")
     spec = PolicySpec.from_json(meta[METADATA_KEY])
-    mean, scale, w, c = correction_affine(fits, sigma, spec.action_scale)
-    if w.shape != (spec.obs_dim, spec.action_dim):
-        raise CheckpointError(f"the labels' correction is {w.shape}, the policy takes "
-                              f"{spec.obs_dim} observations to {spec.action_dim} actions")
+    terms = correction_terms(fits, sigma, spec.action_scale)
+    if terms[0][2].shape != (spec.obs_dim, spec.action_dim):
+        raise CheckpointError(f"the labels' correction is {terms[0][2].shape}, the policy "
+                              f"takes {spec.obs_dim} observations to {spec.action_dim} actions")
     graph = model.graph
     for node in graph.node:
         node.output[:] = ["actions_uncorrected" if o == OUTPUT_NAME else o for o in node.output]
-    graph.initializer.extend([numpy_helper.from_array(v.astype(np.float32), f"correction_{n}")
-                              for n, v in (("mean", mean), ("scale", scale), ("w", w), ("c", c))])
-    graph.node.extend([
-        helper.make_node("Sub", [INPUT_NAME, "correction_mean"], ["correction_centred"]),
-        helper.make_node("Div", ["correction_centred", "correction_scale"], ["correction_z"]),
-        helper.make_node("MatMul", ["correction_z", "correction_w"], ["correction_lin"]),
-        helper.make_node("Add", ["correction_lin", "correction_c"], ["correction"]),
-        helper.make_node("Add", ["actions_uncorrected", "correction"], [OUTPUT_NAME])])
+    total = "actions_uncorrected"
+    for i, ((_, fit), term) in enumerate(zip(fits, terms)):
+        values = dict(zip(("mean", "scale", "w", "c"), term))
+        if fit.z_clip > 0:
+            values.update(lo=np.float32(-fit.z_clip), hi=np.float32(fit.z_clip))
+        graph.initializer.extend(numpy_helper.from_array(np.asarray(v, dtype=np.float32),
+                                                         f"correction{i}_{k}")
+                                 for k, v in values.items())
+        graph.node.extend(_term_nodes(i, fit.z_clip))
+        last = i == len(fits) - 1
+        graph.node.append(helper.make_node("Add", [total, f"correction{i}_out"],
+                                           [OUTPUT_NAME if last else f"actions_plus{i}"]))
+        total = f"actions_plus{i}"
     gains = ", ".join(f"{g:g}" for g, _ in fits)
+    clip = f", inputs clipped at ±{fits[0][1].z_clip:g} sd" if fits[0][1].z_clip > 0 else ""
     spec = PolicySpec(**{**spec.__dict__, "notes": f"{spec.notes}; plus {len(fits)} ridge "
-                         f"fits of planner labels (gains {gains}) on its own states"})
+                         f"fits of planner labels (gains {gains}{clip}) on its own states"})
     del model.metadata_props[:]
     helper.set_model_props(model, {**meta, METADATA_KEY: spec.to_json()})
     onnx.checker.check_model(model, full_check=True)
@@ -152,7 +172,8 @@ def export_corrected(policy_file: Path, fits: list, sigma: np.ndarray, out: Path
     obs32 = np.asarray(obs_batch, dtype=np.float32)
     base = open_onnx_session(Path(policy_file), CheckpointError, "policy")[0].run(
         [OUTPUT_NAME], {INPUT_NAME: obs32})[0]
-    expected = base + ((obs32.astype(np.float64) - mean) / scale) @ w + c
+    expected = base + sum(fit.standardised(obs32) @ w + c
+                          for (_, fit), (_, _, w, c) in zip(fits, terms))
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
         final = Path(tmp) / "policy.onnx"
         onnx.save(model, str(final))
