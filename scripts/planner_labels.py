@@ -6,6 +6,7 @@ them the state decides.
         [--samples 550] [--policy FILE] [--threads 1]
     python scripts/planner_labels.py --fit DIR
     python scripts/planner_labels.py CLIP.bvh ... --evaluate [--correct DIR:GAIN ...]
+    python scripts/planner_labels.py --fit-mlp DIR --out FIT.npz
     python scripts/planner_labels.py --export FILE.onnx --correct DIR:GAIN ...
 
 Per clip (keys every 1 s, the learned reference, assist 0): the policy drives the body; from
@@ -19,9 +20,10 @@ policy's one-step improvement there (``core.improvement``: ``--candidates`` offs
 are skipped, so a run resumes.
 
 ``--correct DIR:GAIN`` (repeatable) drives and guides with the policy plus a ridge fit of
-DIR's labels × GAIN: label the corrected policy's own states and fit again, and that is
-DAgger's loop; ``--evaluate`` only runs the (corrected) policy on the clips and prints the time
-to its fall; ``--export`` writes it as one policy file (the fits folded into the graph).
+DIR's labels × GAIN (``FIT.npz:GAIN``: a saved fit, e.g. ``--fit-mlp``'s): label the corrected
+policy's own states and fit again, and that is DAgger's loop; ``--evaluate`` only runs the
+(corrected) policy on the clips and prints the time to its fall; ``--export`` writes it as one
+policy file (the fits folded into the graph).
 
 ``--fit`` reads them all: the labels' power (1 = the sampling noise), the part two seeds
 share (the state-decided part; the rest is the search's chance), and a ridge regression from
@@ -58,10 +60,10 @@ from blender_addon.core.planner import (  # noqa: E402
 from blender_addon.core.request import InbetweenRequest, prepare  # noqa: E402
 from trainer.correction import (  # noqa: E402
     CorrectedPolicy,
-    export_corrected,
     label_parts,
     parse_correction,
     ridge_fit,
+    save_fit,
     stacked,
 )
 
@@ -105,14 +107,25 @@ def export(args) -> None:
     """The corrected policy as one ONNX file (``trainer.correction.export_corrected``)."""
     if not args.correct:
         raise SystemExit("--export needs one --correct DIR:GAIN or more")
+    from trainer.correction_export import export_corrected
+
     policy_file = Path(args.policy) if args.policy else DEFAULT_POLICY_FILE
-    obs = np.concatenate([stacked(label_parts(Path(c.rpartition(":")[0])))[0]
-                          for c in args.correct])
-    done = export_corrected(policy_file, [parse_correction(c, args.z_clip) for c in args.correct],
-                            sampling_noise_rad(default_humanoid(), PlannerConfig()),
+    fits = [parse_correction(c, args.z_clip) for c in args.correct]
+    obs = np.concatenate([fit.probe_obs for _, fit in fits])
+    done = export_corrected(policy_file, fits, sampling_noise_rad(default_humanoid(),
+                                                                  PlannerConfig()),
                             args.export, obs)
     print(f"wrote {done['path']}: correction rms {done['correction_rms']:.4f} (action units) "
           f"on {len(obs)} labelled states, ONNX parity {done['parity_max_abs']:.2g}")
+
+
+def fit_mlp_file(folder: Path, out: Path) -> None:
+    """``--fit-mlp``: the MLP fit of a folder's labels (seeds averaged), saved for --correct."""
+    from trainer.correction_mlp import fit_mlp
+
+    obs, labels = stacked(label_parts(folder))
+    save_fit(fit_mlp(obs, labels.mean(1)), out)
+    print(f"wrote {out}: an MLP fit of {len(obs)} states of {folder}")
 
 
 def label_clip(path: Path, args) -> dict:
@@ -192,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("clips", nargs="*", type=Path)
     ap.add_argument("--out", type=Path)
     ap.add_argument("--fit", type=Path, help="a folder of labels to measure")
+    ap.add_argument("--fit-mlp", type=Path, metavar="DIR", help="fit a small MLP to DIR's "
+                    "labels and save it to --out FIT.npz (needs torch: the trainer's venv)")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--every", type=float, default=0.1)
     ap.add_argument("--horizon", type=float, default=0.5)
@@ -216,6 +231,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.fit:
         fit(args.fit)
+        return 0
+    if args.fit_mlp:
+        if not args.out:
+            ap.error("--fit-mlp needs --out FIT.npz")
+        fit_mlp_file(args.fit_mlp, args.out)
         return 0
     if args.export:
         export(args)

@@ -1,39 +1,34 @@
-"""DAgger's corrections to a policy: ridge fits of the planner's labels on the policy's own
-states (``scripts/planner_labels.py``), added to its PD targets, and folded into its ONNX file.
+"""DAgger's corrections to a policy: fits of the planner's labels on the policy's own states
+(``scripts/planner_labels.py``), added to its PD targets.
 
 A label is an offset in units of the planner's sampling noise σ on the sampled coordinates, so a
-fit's PD-target correction is ``gain × fit(obs) × σ``. Every fit is affine in the (optionally
-clipped) standardised observation: ``export_corrected`` writes the policy's graph with each
-fit's map added after its action clip, so the add-on runs the corrected policy as any other
-policy file.
-numpy only; onnx is imported by the export alone.
+fit's PD-target correction is ``gain × fit(obs) × σ``. A fit is a ridge map (fitted here) or a
+small MLP (``trainer.correction_mlp``, torch), both on the standardised observation, saved as
+npz; ``trainer.correction_export`` folds them into the policy's ONNX file. numpy only.
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from blender_addon.core.contract import INPUT_NAME, METADATA_KEY, OUTPUT_NAME, PolicySpec
-
-RIDGE_LAMBDA = 10.0  # best on held-out clips of every label folder measured (training log)
-PARITY_TOL = 1e-4  # ONNX Runtime (float32) against the float64 correction, in action units
+RIDGE_LAMBDA = 10.0  # best on held-out clips of the first label folders measured (training log)
 
 
 @dataclass(frozen=True)
-class LinearFit:
-    """``predict(obs) = clip((obs - mean) / scale) @ weight + bias``: labels [N, coordinates].
-    ``z_clip`` > 0 bounds each standardised input to ±z_clip, so inputs far outside the labelled
-    states (another skeleton's clips) cannot drive the correction without bound."""
+class CorrectionFit:
+    """A map from the observation to labels [N, coordinates]: the observation standardised
+    (``clip((obs - mean) / scale)``), then ``layers`` ((weight, bias) pairs, ELU between them).
+    One layer is a ridge fit, two a small MLP. ``z_clip`` > 0 bounds each standardised input to
+    ±z_clip, so inputs far outside the labelled states (another skeleton's clips) cannot drive
+    the correction without bound. ``probe_obs``: a few of the states it was fitted on."""
 
     mean: np.ndarray
     scale: np.ndarray
-    weight: np.ndarray
-    bias: np.ndarray
+    layers: tuple
+    probe_obs: np.ndarray
     z_clip: float = 0.0
 
     def standardised(self, obs: np.ndarray) -> np.ndarray:
@@ -41,17 +36,50 @@ class LinearFit:
         return np.clip(z, -self.z_clip, self.z_clip) if self.z_clip > 0 else z
 
     def predict(self, obs: np.ndarray) -> np.ndarray:
-        return self.standardised(obs) @ self.weight + self.bias
+        h = self.standardised(obs)
+        for i, (w, b) in enumerate(self.layers):
+            h = h @ w + b
+            if i < len(self.layers) - 1:
+                h = np.where(h > 0, h, np.expm1(np.minimum(h, 0)))  # ELU
+        return h
+
+    @property
+    def kind(self) -> str:
+        return "ridge" if len(self.layers) == 1 else f"MLP {self.layers[0][0].shape[1]}"
+
+
+def save_fit(fit: CorrectionFit, path: Path) -> None:
+    arrays = {f"{k}{i}": v.astype(np.float32)  # an MLP's weights were trained in float32
+              for i, pair in enumerate(fit.layers) for k, v in zip("wb", pair)}
+    np.savez_compressed(path, mean=fit.mean, scale=fit.scale, probe_obs=fit.probe_obs,
+                        **arrays)
+
+
+def load_fit(path: Path, z_clip: float = 0.0) -> CorrectionFit:
+    with np.load(path) as f:
+        n = sum(1 for k in f.files if k.startswith("w"))
+        layers = tuple((f[f"w{i}"].astype(np.float64), f[f"b{i}"].astype(np.float64))
+                       for i in range(n))
+        return CorrectionFit(f["mean"], f["scale"], layers, f["probe_obs"], z_clip)
+
+
+def probe_states(x: np.ndarray, n: int = 64) -> np.ndarray:
+    return x[np.linspace(0, len(x) - 1, min(n, len(x))).astype(int)].astype(np.float32)
+
+
+def standardiser(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    x = np.asarray(x, dtype=np.float64)
+    return x.mean(0), x.std(0) + 1e-6
 
 
 def ridge_fit(x: np.ndarray, y: np.ndarray, lam: float = RIDGE_LAMBDA,
-              z_clip: float = 0.0) -> LinearFit:
+              z_clip: float = 0.0) -> CorrectionFit:
     """Ridge regression on standardised inputs, λ per state (so it does not scale with N)."""
-    x = np.asarray(x, dtype=np.float64)
-    mean, scale, ym = x.mean(0), x.std(0) + 1e-6, y.mean(0)
-    z = (x - mean) / scale
+    mean, scale = standardiser(x)
+    ym = y.mean(0)
+    z = (np.asarray(x, dtype=np.float64) - mean) / scale
     w = np.linalg.solve(z.T @ z + lam * len(z) * np.eye(z.shape[1]), z.T @ (y - ym))
-    return LinearFit(mean, scale, w, ym, z_clip)
+    return CorrectionFit(mean, scale, ((w, ym),), probe_states(x), z_clip)
 
 
 def label_parts(folder: Path) -> list:
@@ -69,12 +97,15 @@ def stacked(parts) -> tuple[np.ndarray, np.ndarray]:
             np.concatenate([p["labels"] for p in parts]))
 
 
-def parse_correction(spec: str, z_clip: float = 0.0) -> tuple[float, LinearFit]:
-    """``DIR:GAIN`` -> (gain, the ridge fit of DIR's labels, seeds averaged)."""
-    folder, _, gain = spec.rpartition(":")
-    if not folder:
-        raise SystemExit(f"--correct {spec!r}: expected FOLDER:GAIN")
-    obs, labels = stacked(label_parts(Path(folder)))
+def parse_correction(spec: str, z_clip: float = 0.0) -> tuple[float, CorrectionFit]:
+    """``DIR:GAIN`` -> (gain, the ridge fit of DIR's labels, seeds averaged); ``FIT.npz:GAIN``
+    -> (gain, that saved fit)."""
+    where, _, gain = spec.rpartition(":")
+    if not where:
+        raise SystemExit(f"--correct {spec!r}: expected FOLDER:GAIN or FIT.npz:GAIN")
+    if where.endswith(".npz"):
+        return float(gain), load_fit(Path(where), z_clip)
+    obs, labels = stacked(label_parts(Path(where)))
     return float(gain), ridge_fit(obs, labels.mean(1), z_clip=z_clip)
 
 
@@ -93,96 +124,3 @@ class CorrectedPolicy:
         for gain, fit in self.fits:
             out[:, self.sampled] += gain * fit.predict(obs) * self.sigma[self.sampled]
         return out
-
-
-def correction_terms(fits: list, sigma: np.ndarray, action_scale: float) -> list:
-    """Per fit (mean, scale, W [obs, nu], c [nu]) in the policy's action units: ``gain × fit ×
-    σ / action_scale`` is ``clip((obs - mean) / scale) @ W + c`` (the standardised form keeps
-    float32 exact where a near-constant input's raw-unit weight would be huge)."""
-    sampled = sigma > 0
-    terms = []
-    for gain, fit in fits:
-        w = np.zeros((fit.mean.shape[0], sigma.shape[0]))
-        c = np.zeros(sigma.shape[0])
-        w[:, sampled] = gain * fit.weight * sigma[sampled] / action_scale
-        c[sampled] = gain * fit.bias * sigma[sampled] / action_scale
-        terms.append((fit.mean, fit.scale, w, c))
-    return terms
-
-
-def _term_nodes(i: int, z_clip: float) -> list:
-    from onnx import helper
-
-    n = f"correction{i}_"
-    nodes = [helper.make_node("Sub", [INPUT_NAME, n + "mean"], [n + "centred"]),
-             helper.make_node("Div", [n + "centred", n + "scale"], [n + "z"])]
-    if z_clip > 0:
-        nodes.append(helper.make_node("Clip", [n + "z", n + "lo", n + "hi"], [n + "zc"]))
-    return nodes + [helper.make_node("MatMul", [n + ("zc" if z_clip > 0 else "z"), n + "w"],
-                                     [n + "lin"]),
-                    helper.make_node("Add", [n + "lin", n + "c"], [n + "out"])]
-
-
-def export_corrected(policy_file: Path, fits: list, sigma: np.ndarray, out: Path,
-                     obs_batch: np.ndarray) -> dict:
-    """Write ``out``: ``policy_file``'s graph with the fits' affine correction added to its
-    actions, its spec's notes saying so. ONNX Runtime must reproduce the uncorrected file plus
-    the float64 correction on ``obs_batch`` within ``PARITY_TOL`` before anything is written."""
-    import onnx
-    from onnx import helper, numpy_helper
-
-    from blender_addon.core.contract import open_onnx_session
-
-    from .errors import CheckpointError
-
-    model = onnx.load(str(policy_file))
-    meta = {p.key: p.value for p in model.metadata_props}
-    if METADATA_KEY not in meta:
-        raise CheckpointError(f"{policy_file} has no policy spec in its metadata")
-    spec = PolicySpec.from_json(meta[METADATA_KEY])
-    terms = correction_terms(fits, sigma, spec.action_scale)
-    if terms[0][2].shape != (spec.obs_dim, spec.action_dim):
-        raise CheckpointError(f"the labels' correction is {terms[0][2].shape}, the policy "
-                              f"takes {spec.obs_dim} observations to {spec.action_dim} actions")
-    graph = model.graph
-    for node in graph.node:
-        node.output[:] = ["actions_uncorrected" if o == OUTPUT_NAME else o for o in node.output]
-    total = "actions_uncorrected"
-    for i, ((_, fit), term) in enumerate(zip(fits, terms)):
-        values = dict(zip(("mean", "scale", "w", "c"), term))
-        if fit.z_clip > 0:
-            values.update(lo=np.float32(-fit.z_clip), hi=np.float32(fit.z_clip))
-        graph.initializer.extend(numpy_helper.from_array(np.asarray(v, dtype=np.float32),
-                                                         f"correction{i}_{k}")
-                                 for k, v in values.items())
-        graph.node.extend(_term_nodes(i, fit.z_clip))
-        last = i == len(fits) - 1
-        graph.node.append(helper.make_node("Add", [total, f"correction{i}_out"],
-                                           [OUTPUT_NAME if last else f"actions_plus{i}"]))
-        total = f"actions_plus{i}"
-    gains = ", ".join(f"{g:g}" for g, _ in fits)
-    clip = f", inputs clipped at ±{fits[0][1].z_clip:g} sd" if fits[0][1].z_clip > 0 else ""
-    spec = PolicySpec(**{**spec.__dict__, "notes": f"{spec.notes}; plus {len(fits)} ridge "
-                         f"fits of planner labels (gains {gains}{clip}) on its own states"})
-    del model.metadata_props[:]
-    helper.set_model_props(model, {**meta, METADATA_KEY: spec.to_json()})
-    onnx.checker.check_model(model, full_check=True)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    obs32 = np.asarray(obs_batch, dtype=np.float32)
-    base = open_onnx_session(Path(policy_file), CheckpointError, "policy")[0].run(
-        [OUTPUT_NAME], {INPUT_NAME: obs32})[0]
-    expected = base + sum(fit.standardised(obs32) @ w + c
-                          for (_, fit), (_, _, w, c) in zip(fits, terms))
-    with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
-        final = Path(tmp) / "policy.onnx"
-        onnx.save(model, str(final))
-        got = open_onnx_session(final, CheckpointError, "policy")[0].run(
-            [OUTPUT_NAME], {INPUT_NAME: obs32})[0]
-        parity = float(np.max(np.abs(got - expected)))
-        if not parity <= PARITY_TOL:
-            raise RuntimeError(f"the corrected graph differs from the correction by "
-                               f"{parity:.3g} (> {PARITY_TOL}); nothing was written")
-        os.replace(final, out)
-    return {"path": str(out), "spec": spec, "parity_max_abs": parity,
-            "correction_rms": float(np.sqrt(np.mean((expected - base) ** 2)))}

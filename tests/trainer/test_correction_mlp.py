@@ -1,0 +1,54 @@
+"""trainer/correction_mlp.py: the MLP fit of DAgger's labels, and the script's --fit-mlp."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from blender_addon.core.observation import OBS_DIM
+from trainer.correction import parse_correction, ridge_fit
+from trainer.correction_mlp import fit_mlp
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "planner_labels.py"
+
+
+def _nonlinear(rng, n, dim=OBS_DIM):
+    x = rng.normal(size=(n, dim))
+    y = np.stack([np.abs(x[:, 0]) - 0.8, np.maximum(x[:, 1] * x[:, 2], 0.0) - 0.4], axis=1)
+    return x, y
+
+
+def test_the_mlp_learns_what_a_ridge_map_cannot_and_is_fixed_per_seed():
+    rng = np.random.default_rng(0)
+    x, y = _nonlinear(rng, 1500, dim=12)
+    test_x, test_y = _nonlinear(rng, 300, dim=12)
+    fit = fit_mlp(x, y, epochs=60, input_dropout=0.0, weight_decay=0.01)
+    mlp_err = np.mean((fit.predict(test_x) - test_y) ** 2)
+    ridge_err = np.mean((ridge_fit(x, y).predict(test_x) - test_y) ** 2)
+    assert mlp_err < 0.6 * ridge_err and fit.kind == "MLP 64"
+    again = fit_mlp(x[:200], y[:200], epochs=3)
+    np.testing.assert_array_equal(again.predict(test_x), fit_mlp(x[:200], y[:200],
+                                                                  epochs=3).predict(test_x))
+    other = fit_mlp(x[:200], y[:200], epochs=3, seed=1)
+    assert not np.allclose(other.predict(test_x), again.predict(test_x))
+
+
+def test_fit_mlp_writes_a_fit_that_correct_loads(tmp_path, capsys):
+    rng = np.random.default_rng(1)
+    labels = tmp_path / "round"
+    labels.mkdir()
+    for clip in range(3):
+        x, y = _nonlinear(rng, 40)
+        np.savez(labels / f"clip{clip}.npz", t_s=np.arange(40) * 0.1, obs=x.astype(np.float32),
+                 labels=np.stack([y, y + 0.01], axis=1), policy_fall_s=np.float64(4.2))
+    spec = importlib.util.spec_from_file_location("planner_labels", SCRIPT)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    out = tmp_path / "fit.npz"
+    assert script.main(["--fit-mlp", str(labels), "--out", str(out)]) == 0
+    assert "an MLP fit of 120 states" in capsys.readouterr().out
+    gain, fit = parse_correction(f"{out}:2")
+    assert gain == 2.0 and fit.kind == "MLP 64" and fit.probe_obs.shape == (64, OBS_DIM)
+    assert np.all(np.isfinite(fit.predict(x)))
