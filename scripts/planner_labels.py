@@ -44,7 +44,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from blender_addon.core.clip import load_bvh_clip  # noqa: E402
 from blender_addon.core.defaults import (  # noqa: E402
     CONTROL_HZ,
-    DEFAULT_POLICY_FILE,
     default_humanoid,
 )
 from blender_addon.core.engine import inbetween, planner_inputs  # noqa: E402
@@ -67,12 +66,14 @@ from trainer.correction import (  # noqa: E402
     stacked,
 )
 
+# the policy every label folder here was made on (the add-on's own may be a corrected one)
+BASE_POLICY_FILE = Path(__file__).resolve().parent.parent / "trainer/labels/base_policy.onnx"
 BEFORE_FALL_S = 0.4  # states this close to the policy's fall are lost: every plan dead-ends
 
 
 def _drive(keys, args):
     """(the request's plan, the driving policy, its stepped run) at assist 0."""
-    request = InbetweenRequest(keys, controller="policy", policy_file=args.policy,
+    request = InbetweenRequest(keys, controller="policy", policy_file=str(args.policy),
                                kinematic_model_file=str(DEFAULT_KINEMATIC_FILE),
                                reference="kinematic")
     plan = prepare(request)
@@ -109,7 +110,7 @@ def export(args) -> None:
         raise SystemExit("--export needs one --correct DIR:GAIN or more")
     from trainer.correction_export import export_corrected
 
-    policy_file = Path(args.policy) if args.policy else DEFAULT_POLICY_FILE
+    policy_file = Path(args.policy)
     fits = [parse_correction(c, args.z_clip) for c in args.correct]
     obs = np.concatenate([fit.probe_obs for _, fit in fits])
     done = export_corrected(policy_file, fits, sampling_noise_rad(default_humanoid(),
@@ -217,7 +218,9 @@ def main(argv: list[str] | None = None) -> int:
                     "(core/improvement.py)")
     ap.add_argument("--candidates", type=int, default=256)
     ap.add_argument("--samples", type=int, default=550)
-    ap.add_argument("--policy", default=None, help="ONNX policy (default: the bundled one)")
+    ap.add_argument("--policy", type=Path, default=BASE_POLICY_FILE,
+                    help="ONNX policy the corrections are added to (default: the one every "
+                    "label folder here was made on, trainer/labels/base_policy.onnx)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--correct", action="append", default=[], metavar="DIR:GAIN",
                     help="add the ridge fit of DIR's labels × GAIN to the policy (repeatable: "
