@@ -3,11 +3,13 @@ into its ONNX file."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from blender_addon.core.contract import PolicyError
-from blender_addon.core.defaults import DEFAULT_POLICY_FILE, default_humanoid
+from blender_addon.core.defaults import default_humanoid
 from blender_addon.core.observation import OBS_DIM
 from blender_addon.core.planner import PlannerConfig, sampling_noise_rad
 from blender_addon.core.request import load_policy
@@ -22,6 +24,7 @@ from trainer.correction import (
 from trainer.correction_export import export_corrected, output_layers
 from trainer.errors import CheckpointError
 
+BASE = Path(__file__).resolve().parent.parent / "trainer" / "labels" / "base_policy.onnx"
 SIGMA = sampling_noise_rad(default_humanoid(), PlannerConfig())
 SAMPLED = int((SIGMA > 0).sum())
 
@@ -94,7 +97,7 @@ def test_a_corrected_policy_adds_each_fit_times_its_gain_on_the_sampled_joints()
 def test_the_exported_file_runs_as_the_corrected_policy_through_the_add_ons_loader(tmp_path,
                                                                                    z_clip):
     rng = np.random.default_rng(1)
-    bundled = load_policy(None)
+    bundled = load_policy(str(BASE))
     obs = rng.normal(size=(64, OBS_DIM)) * 0.5
     ridge = ridge_fit(obs, rng.normal(size=(64, SAMPLED)) * 0.2, z_clip=z_clip)
     mlp = _mlp(rng, obs)
@@ -102,7 +105,7 @@ def test_the_exported_file_runs_as_the_corrected_policy_through_the_add_ons_load
                                               z_clip))]
     obs[:8] *= 20  # far outside the fitted states: where the clip acts
     out = tmp_path / "corrected.onnx"
-    done = export_corrected(DEFAULT_POLICY_FILE, fits, SIGMA, out, obs)
+    done = export_corrected(BASE, fits, SIGMA, out, obs)
     assert done["parity_max_abs"] < 1e-4 and done["correction_rms"] > 1e-3
     exported = load_policy(str(out))  # the add-on's own checks pass: spec, names, sizes
     assert "(ridge × 3, MLP 16 × 1" in exported.spec.notes
@@ -113,17 +116,21 @@ def test_the_exported_file_runs_as_the_corrected_policy_through_the_add_ons_load
     assert np.abs(exported.act(obs, base) - bundled.act(obs, base)).max() > 1e-2
     assert exported.velocity_lead_s == bundled.velocity_lead_s
     assert exported.reference == bundled.reference
+    again = export_corrected(out, fits[:1], SIGMA, tmp_path / "twice.onnx", obs)  # new names
+    np.testing.assert_allclose(load_policy(again["path"]).act(obs, base),
+                               CorrectedPolicy(bundled, fits + fits[:1], SIGMA).act(obs, base),
+                               atol=2e-4)
 
 
 def test_a_correction_of_another_size_or_a_file_without_a_spec_is_refused(tmp_path):
     obs = np.random.default_rng(2).normal(size=(32, OBS_DIM - 1))
     fits = [(1.0, ridge_fit(obs, obs[:, :SAMPLED]))]
     with pytest.raises(CheckpointError, match="takes 598 observations"):
-        export_corrected(DEFAULT_POLICY_FILE, fits, SIGMA, tmp_path / "x.onnx", obs)
+        export_corrected(BASE, fits, SIGMA, tmp_path / "x.onnx", obs)
     assert not (tmp_path / "x.onnx").exists()
     import onnx
 
-    bare = onnx.load(str(DEFAULT_POLICY_FILE))
+    bare = onnx.load(str(BASE))
     del bare.metadata_props[:]
     onnx.save(bare, str(tmp_path / "bare.onnx"))
     with pytest.raises(CheckpointError, match="no policy spec"):

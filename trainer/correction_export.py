@@ -75,14 +75,16 @@ def _corrected_model(policy_file: Path, fits: list, sigma: np.ndarray):
                                   f"{layers[-1][0].shape[1]} actions, the policy takes "
                                   f"{spec.obs_dim} observations to {spec.action_dim} actions")
     graph = model.graph
+    taken = {o for node in graph.node for o in node.output}
+    first = next(k for k in range(len(taken) + 1) if f"correction{k}_out" not in taken)
+    total = f"actions_before{first}"  # a corrected file can be corrected again: fresh names
     for node in graph.node:
-        node.output[:] = ["actions_uncorrected" if o == OUTPUT_NAME else o for o in node.output]
-    total = "actions_uncorrected"
-    for i, ((_, fit), layers) in enumerate(zip(fits, layered)):
+        node.output[:] = [total if o == OUTPUT_NAME else o for o in node.output]
+    for i, ((_, fit), layers) in enumerate(zip(fits, layered), start=first):
         nodes, values = _term(i, fit, layers)
         graph.initializer.extend(numpy_helper.from_array(np.asarray(v, dtype=np.float32), k)
                                  for k, v in values.items())
-        out = OUTPUT_NAME if i == len(fits) - 1 else f"actions_plus{i}"
+        out = OUTPUT_NAME if i == first + len(fits) - 1 else f"actions_plus{i}"
         graph.node.extend([*nodes, helper.make_node("Add", [total, f"correction{i}_out"], [out])])
         total = out
     kinds = ", ".join(f"{fit.kind} × {g:g}" for g, fit in fits)
