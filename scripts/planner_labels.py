@@ -78,10 +78,9 @@ def _drive(keys, args):
                                reference="kinematic")
     plan = prepare(request)
     policy = plan.controller
-    if args.correct:
-        sigma = sampling_noise_rad(plan.humanoid, PlannerConfig())
-        fits = [parse_correction(c, args.z_clip) for c in args.correct]
-        policy = CorrectedPolicy(policy, fits, sigma)
+    if args.fits:
+        policy = CorrectedPolicy(policy, args.fits, sampling_noise_rad(plan.humanoid,
+                                                                       PlannerConfig()))
     return plan, policy, inbetween(keys, controller=policy, humanoid=plan.humanoid,
                                    reference=plan.reference)
 
@@ -105,16 +104,14 @@ def evaluate(paths: list[Path], args) -> None:
 
 
 def export(args) -> None:
-    """The corrected policy as one ONNX file (``trainer.correction.export_corrected``)."""
-    if not args.correct:
+    """The corrected policy as one ONNX file (``trainer.correction_export``)."""
+    if not args.fits:
         raise SystemExit("--export needs one --correct DIR:GAIN or more")
     from trainer.correction_export import export_corrected
 
-    policy_file = Path(args.policy)
-    fits = [parse_correction(c, args.z_clip) for c in args.correct]
-    obs = np.concatenate([fit.probe_obs for _, fit in fits])
-    done = export_corrected(policy_file, fits, sampling_noise_rad(default_humanoid(),
-                                                                  PlannerConfig()),
+    obs = np.concatenate([fit.probe_obs for _, fit in args.fits])
+    done = export_corrected(args.policy, args.fits, sampling_noise_rad(default_humanoid(),
+                                                                       PlannerConfig()),
                             args.export, obs)
     print(f"wrote {done['path']}: correction rms {done['correction_rms']:.4f} (action units) "
           f"on {len(obs)} labelled states, ONNX parity {done['parity_max_abs']:.2g}")
@@ -232,6 +229,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--export", type=Path, metavar="FILE.onnx",
                     help="write the policy with the --correct fits folded into its graph")
     args = ap.parse_args(argv)
+    # once per run, not per clip: a ridge fit reads its whole label folder
+    args.fits = [parse_correction(c, args.z_clip) for c in args.correct]
     if args.fit:
         fit(args.fit)
         return 0

@@ -137,3 +137,11 @@ def test_a_correction_of_another_size_or_a_file_without_a_spec_is_refused(tmp_pa
         export_corrected(tmp_path / "bare.onnx", fits, SIGMA, tmp_path / "y.onnx", obs)
     with pytest.raises(PolicyError):  # what the add-on would say of the bare file
         load_policy(str(tmp_path / "bare.onnx"))
+
+
+@pytest.mark.parametrize("spec, message", [("round1", "expected FOLDER:GAIN"),
+                                           ("round1:ten", "GAIN a number"),
+                                           ("missing_fit.npz:2", "no fit file missing_fit.npz")])
+def test_a_bad_correction_spec_names_the_problem(spec, message):
+    with pytest.raises(SystemExit, match=message):
+        parse_correction(spec)

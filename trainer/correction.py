@@ -100,13 +100,29 @@ def stacked(parts) -> tuple[np.ndarray, np.ndarray]:
 def parse_correction(spec: str, z_clip: float = 0.0) -> tuple[float, CorrectionFit]:
     """``DIR:GAIN`` -> (gain, the ridge fit of DIR's labels, seeds averaged); ``FIT.npz:GAIN``
     -> (gain, that saved fit)."""
-    where, _, gain = spec.rpartition(":")
-    if not where:
-        raise SystemExit(f"--correct {spec!r}: expected FOLDER:GAIN or FIT.npz:GAIN")
+    where, _, gain_text = spec.rpartition(":")
+    try:
+        gain = float(gain_text)
+    except ValueError:
+        gain = float("nan")
+    if not where or not np.isfinite(gain):
+        raise SystemExit(f"--correct {spec!r}: expected FOLDER:GAIN or FIT.npz:GAIN, GAIN a "
+                         f"number")
     if where.endswith(".npz"):
-        return float(gain), load_fit(Path(where), z_clip)
+        if not Path(where).is_file():
+            raise SystemExit(f"--correct {spec!r}: no fit file {where}")
+        return gain, load_fit(Path(where), z_clip)
     obs, labels = stacked(label_parts(Path(where)))
-    return float(gain), ridge_fit(obs, labels.mean(1), z_clip=z_clip)
+    return gain, ridge_fit(obs, labels.mean(1), z_clip=z_clip)
+
+
+def correction_pd(fits: list, sigma: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """[N, nu] rad: the sum of ``gain × fit(obs) × σ`` on the sampled coordinates, 0 elsewhere."""
+    sampled = sigma > 0
+    out = np.zeros((len(obs), len(sigma)))
+    for gain, fit in fits:
+        out[:, sampled] += gain * fit.predict(obs) * sigma[sampled]
+    return out
 
 
 class CorrectedPolicy:
@@ -114,13 +130,11 @@ class CorrectedPolicy:
     a round of DAgger's loop."""
 
     def __init__(self, inner, fits: list, sigma: np.ndarray):
-        self.inner, self.fits, self.sigma, self.sampled = inner, fits, sigma, sigma > 0
+        self.inner, self.fits, self.sigma = inner, fits, sigma
 
     def __getattr__(self, name):
         return getattr(self.inner, name)
 
     def act(self, obs: np.ndarray, base_ctrl: np.ndarray) -> np.ndarray:
-        out = np.array(self.inner.act(obs, base_ctrl), dtype=np.float64)
-        for gain, fit in self.fits:
-            out[:, self.sampled] += gain * fit.predict(obs) * self.sigma[self.sampled]
-        return out
+        return (np.asarray(self.inner.act(obs, base_ctrl), dtype=np.float64)
+                + correction_pd(self.fits, self.sigma, obs))

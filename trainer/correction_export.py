@@ -17,6 +17,7 @@ from blender_addon.core.contract import (
     open_onnx_session,
 )
 
+from .correction import correction_pd
 from .errors import CheckpointError
 
 PARITY_TOL = 1e-4  # ONNX Runtime (float32) against the float64 correction, in action units
@@ -108,10 +109,7 @@ def export_corrected(policy_file: Path, fits: list, sigma: np.ndarray, out: Path
     obs32 = np.asarray(obs_batch, dtype=np.float32)
     base = open_onnx_session(Path(policy_file), CheckpointError, "policy")[0].run(
         [OUTPUT_NAME], {INPUT_NAME: obs32})[0]
-    correction = sum(gain * fit.predict(obs32) for gain, fit in fits)
-    sampled = sigma > 0
-    expected = base.astype(np.float64)
-    expected[:, sampled] += correction * sigma[sampled] / spec.action_scale
+    expected = base + correction_pd(fits, sigma, obs32) / spec.action_scale
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
