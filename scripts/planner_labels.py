@@ -8,6 +8,7 @@ them the state decides.
     python scripts/planner_labels.py CLIP.bvh ... --evaluate [--correct DIR:GAIN ...]
     python scripts/planner_labels.py --fit-mlp DIR --out FIT.npz
     python scripts/planner_labels.py --export FILE.onnx --correct DIR:GAIN ...
+    python scripts/planner_labels.py --distil DIR ... --correct DIR:GAIN ... --out FIT.npz
 
 Per clip (keys every 1 s, the learned reference, assist 0): the policy drives the body; from
 every ``--every`` s of its run until 0.4 s before its fall, the planner, guided by the same
@@ -23,7 +24,8 @@ are skipped, so a run resumes.
 DIR's labels × GAIN (``FIT.npz:GAIN``: a saved fit, e.g. ``--fit-mlp``'s): label the corrected
 policy's own states and fit again, and that is DAgger's loop; ``--evaluate`` only runs the
 (corrected) policy on the clips and prints the time to its fall; ``--export`` writes it as one
-policy file (the fits folded into the graph).
+policy file (the fits folded into the graph); ``--distil`` fits one network to the whole
+stack's correction on the label folders' states, to use as one ``--correct FIT.npz:1``.
 
 ``--fit`` reads them all: the labels' power (1 = the sampling noise), the part two seeds
 share (the state-decided part; the rest is the search's chance), and a ridge regression from
@@ -33,6 +35,7 @@ the observation fitted on the other clips, scored on each clip in turn.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -59,6 +62,7 @@ from blender_addon.core.planner import (  # noqa: E402
 from blender_addon.core.request import InbetweenRequest, prepare  # noqa: E402
 from trainer.correction import (  # noqa: E402
     CorrectedPolicy,
+    distil_targets,
     label_parts,
     parse_correction,
     ridge_fit,
@@ -124,6 +128,20 @@ def fit_mlp_file(folder: Path, out: Path) -> None:
     obs, labels = stacked(label_parts(folder))
     save_fit(fit_mlp(obs, labels.mean(1)), out)
     print(f"wrote {out}: an MLP fit of {len(obs)} states of {folder}")
+
+
+def distil_file(folders: list[Path], fits: list, out: Path) -> None:
+    """``--distil``: one MLP for the ``--correct`` stack, on every folder's states."""
+    from trainer.correction_mlp import distil_mlp
+
+    obs, target = distil_targets(folders, fits)
+    net = distil_mlp(obs, target)
+    z_clip = fits[0][1].z_clip
+    predicted = dataclasses.replace(net, z_clip=z_clip).predict(obs)
+    r2 = 1 - np.sum((predicted - target) ** 2) / np.sum((target - target.mean(0)) ** 2)
+    save_fit(net, out)
+    print(f"wrote {out}: {len(fits)} fits distilled on {len(obs)} states of {len(folders)} "
+          f"folders, R² {r2:.3f} (with the inputs clipped at ±{z_clip:g} sd)")
 
 
 def label_clip(path: Path, args) -> dict:
@@ -205,6 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fit", type=Path, help="a folder of labels to measure")
     ap.add_argument("--fit-mlp", type=Path, metavar="DIR", help="fit a small MLP to DIR's "
                     "labels and save it to --out FIT.npz (needs torch: the trainer's venv)")
+    ap.add_argument("--distil", type=Path, nargs="+", metavar="DIR",
+                    help="fit one MLP to the --correct stack on these folders' states and save "
+                    "it to --out FIT.npz (the trainer's venv)")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--every", type=float, default=0.1)
     ap.add_argument("--horizon", type=float, default=0.5)
@@ -238,6 +259,11 @@ def main(argv: list[str] | None = None) -> int:
         if not args.out:
             ap.error("--fit-mlp needs --out FIT.npz")
         fit_mlp_file(args.fit_mlp, args.out)
+        return 0
+    if args.distil:
+        if not args.out:
+            ap.error("--distil needs --out FIT.npz")
+        distil_file(args.distil, args.fits, args.out)
         return 0
     if args.export:
         export(args)

@@ -16,6 +16,7 @@ from blender_addon.core.request import load_policy
 from trainer.correction import (
     CorrectedPolicy,
     CorrectionFit,
+    distil_targets,
     load_fit,
     parse_correction,
     ridge_fit,
@@ -145,3 +146,23 @@ def test_a_correction_of_another_size_or_a_file_without_a_spec_is_refused(tmp_pa
 def test_a_bad_correction_spec_names_the_problem(spec, message):
     with pytest.raises(SystemExit, match=message):
         parse_correction(spec)
+
+
+def test_distil_targets_are_the_whole_stack_on_every_folders_states(tmp_path):
+    rng = np.random.default_rng(3)
+    folders = []
+    for r in range(2):
+        folder = tmp_path / f"round{r}"
+        folder.mkdir()
+        np.savez(folder / "clip.npz", t_s=np.arange(5) * 0.1,
+                 obs=rng.normal(size=(5, OBS_DIM)).astype(np.float32),
+                 labels=rng.normal(size=(5, 2, 3)), policy_fall_s=np.float64(-1.0))
+        folders.append(folder)
+    fits = [(2.0, _mlp(rng, rng.normal(size=(50, OBS_DIM)))), (0.5, _mlp(rng, rng.normal(
+        size=(50, OBS_DIM))))]
+    obs, target = distil_targets(folders, fits)
+    assert obs.shape == (10, OBS_DIM)
+    np.testing.assert_allclose(target, 2.0 * fits[0][1].predict(obs)
+                               + 0.5 * fits[1][1].predict(obs))
+    with pytest.raises(SystemExit, match="--distil needs the stack"):
+        distil_targets(folders, [])

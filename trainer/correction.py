@@ -97,6 +97,16 @@ def stacked(parts) -> tuple[np.ndarray, np.ndarray]:
             np.concatenate([p["labels"] for p in parts]))
 
 
+def distil_targets(folders: list, fits: list) -> tuple[np.ndarray, np.ndarray]:
+    """The states of every folder and the stacked correction there, ``Σ gain × fit(obs)`` in
+    label units: what one network must reproduce to replace the stack (each added fit makes the
+    exported graph longer and its float32 parity worse)."""
+    if not fits:
+        raise SystemExit("--distil needs the stack to distil: one --correct FIT:GAIN or more")
+    obs = np.concatenate([stacked(label_parts(Path(f)))[0] for f in folders])
+    return obs, sum(gain * fit.predict(obs) for gain, fit in fits)
+
+
 def parse_correction(spec: str, z_clip: float = 0.0) -> tuple[float, CorrectionFit]:
     """``DIR:GAIN`` -> (gain, the ridge fit of DIR's labels, seeds averaged); ``FIT.npz:GAIN``
     -> (gain, that saved fit)."""

@@ -52,3 +52,31 @@ def test_fit_mlp_writes_a_fit_that_correct_loads(tmp_path, capsys):
     gain, fit = parse_correction(f"{out}:2")
     assert gain == 2.0 and fit.kind == "MLP 64" and fit.probe_obs.shape == (64, OBS_DIM)
     assert np.all(np.isfinite(fit.predict(x)))
+
+
+def test_distil_fits_one_network_to_a_stack_of_fits_on_the_folders_states(tmp_path, capsys):
+    rng = np.random.default_rng(2)
+    folders = []
+    for r in range(2):
+        folder = tmp_path / f"round{r}"
+        folder.mkdir()
+        for clip in range(2):
+            x, y = _nonlinear(rng, 150, dim=OBS_DIM)
+            np.savez(folder / f"clip{clip}.npz", t_s=np.arange(150) * 0.1,
+                     obs=x.astype(np.float32), labels=np.stack([y, y], axis=1),
+                     policy_fall_s=np.float64(-1.0))
+        folders.append(str(folder))
+    spec = importlib.util.spec_from_file_location("planner_labels", SCRIPT)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    out = tmp_path / "one.npz"
+    argv = ["--distil", *folders, "--correct", f"{folders[0]}:2", "--correct",
+            f"{folders[1]}:0.5", "--out", str(out)]
+    assert script.main(argv) == 0
+    assert "2 fits distilled on 600 states of 2 folders" in capsys.readouterr().out
+    stack = [parse_correction(f"{folders[0]}:2"), parse_correction(f"{folders[1]}:0.5")]
+    x = rng.normal(size=(300, OBS_DIM))
+    want = sum(g * f.predict(x) for g, f in stack)
+    got = parse_correction(f"{out}:1")[1].predict(x)
+    # the stack is two ridge maps: one network reproduces them off the states it saw too
+    assert np.mean((got - want) ** 2) < 0.1 * np.mean((want - want.mean(0)) ** 2)
