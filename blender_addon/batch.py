@@ -2,7 +2,8 @@
 
     blender --background SCENE.blend --python blender_addon/batch.py -- --armature NAME \\
         --out OUT.blend [--mode physics|kinematic] [--controller planner|policy|tracker] \\
-        [--policy FILE|none] [--budget SAMPLES] [--refine] [--restarts N] [--fall-restarts N] \\
+        [--policy FILE|none] [--budget SAMPLES] [--no-guided-plan] [--refine] \\
+        [--restarts N] [--fall-restarts N] \\
         [--assist A] [--push SPEC ...] [--random-pushes SPEC] [--seed N] \\
         [--reference slerp|kinematic] [--kinematic-model FILE] [--in-place] [--rig PRESET] \\
         [--mapping PRESET.json] [--report R.json]
@@ -130,8 +131,8 @@ def options_from_args(args: argparse.Namespace, settings=None):
     if args.mapping is not None:
         _, bones = preset_from_json(args.mapping.read_text(), args.mapping.name)
     return BakeOptions(controller=controller, policy=policy, budget=args.budget,
-                       refine=args.refine, restarts=args.restarts,
-                       fall_restarts=args.fall_restarts,
+                       guided_plan=args.guided_plan, refine=args.refine,
+                       restarts=args.restarts, fall_restarts=args.fall_restarts,
                        seed=args.seed, pushes=tuple(pushes),
                        random_pushes=parse_random(args.random_pushes)
                        if args.random_pushes else None,

@@ -150,8 +150,8 @@ def run_inbetween_cli(args: argparse.Namespace) -> int:
         kinematic_model_file=str(args.kinematic_model) if args.kinematic_model else None,
         assist=args.assist, pushes=tuple(parse_push(s) for s in args.push),
         random_pushes=RandomPushes(args.random_pushes) if args.random_pushes is not None
-        else None, seed=args.seed, budget=args.budget, refine=args.refine,
-        restarts=args.restarts, fall_restarts=args.fall_restarts, out_fps=fps,
+        else None, seed=args.seed, budget=args.budget, guided_plan=args.guided_plan,
+        refine=args.refine, restarts=args.restarts, fall_restarts=args.fall_restarts, out_fps=fps,
         key_frames=tuple(np.round(keys.times_s * fps)), frame_rate=fps)
     result = inbetween_result(run(request), _progress_bar(args.progress, keys.duration_s))
     rep = result.report

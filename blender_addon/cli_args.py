@@ -30,8 +30,8 @@ def parse_push(spec: str) -> Push:
 
 
 def add_controller_options(p) -> None:
-    """--controller, --policy, --budget, --refine, --restarts and --fall-restarts on an argparse
-    parser."""
+    """--controller, --policy, --budget, --no-guided-plan, --refine, --restarts and
+    --fall-restarts on an argparse parser."""
     from .core.planner import DEFAULT_SAMPLES
     from .core.request import CONTROLLERS
 
@@ -40,11 +40,17 @@ def add_controller_options(p) -> None:
                         "~4-5 s per second of motion), policy (the ONNX policy: ~0.1 s per "
                         "second, falls more often) or tracker (PD on the reference, a baseline)")
     p.add_argument("--policy", default=None, metavar="FILE",
-                   help="the policy file for --controller policy (alone it implies it); "
-                        "default: the bundled policy; 'none': the key tracker")
+                   help="the policy file for --controller policy (alone it implies it) and "
+                        "the planner's guided plan; default: the bundled policy; 'none': the "
+                        "key tracker")
     p.add_argument("--budget", type=int, default=None, metavar="SAMPLES",
                    help=f"planner: candidates per 0.1 s segment (default {DEFAULT_SAMPLES}; "
                         "cost grows linearly, robustness too)")
+    p.add_argument("--no-guided-plan", dest="guided_plan", action="store_const", const=False,
+                   default=None,
+                   help="planner: no first plan guided by the policy (by default one with half "
+                        "the budget is made first and kept where it stands within 10 cm of the "
+                        "keys; elsewhere the unguided plans follow)")
     p.add_argument("--refine", action="store_true",
                    help="planner: plan a second time around the first plan, with smoother PD "
                         "targets (about twice the time; smoother motion, keys as close or closer)")
@@ -64,6 +70,7 @@ def refuse_physics_options(args) -> None:
         ("--push", args.push), ("--random-pushes", args.random_pushes is not None),
         ("--assist", args.assist != 0.0), ("--policy", args.policy is not None),
         ("--controller", args.controller is not None), ("--budget", args.budget is not None),
+        ("--no-guided-plan", args.guided_plan is not None),
         ("--refine", args.refine), ("--restarts", args.restarts is not None),
         ("--fall-restarts", args.fall_restarts is not None),
         ("--reference", args.reference is not None)) if used]

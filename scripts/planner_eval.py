@@ -131,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="key MPJPE (m) a plan must miss by for another to be made (0: always)")
     p.add_argument("--fall-restarts", type=int, default=PlannerConfig().fall_restarts,
                    help="further whole plans, beyond --restarts, while every plan fell")
+    p.add_argument("--guided-share", type=float, default=PlannerConfig().guided_share,
+                   help="samples of the first, policy-guided plan as a share of --samples "
+                        "(0: none)")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
@@ -157,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
                            refine_jerk_kept_share=args.refine_jerk_share,
                            kept=args.kept, restarts=args.restarts,
                            restart_above_m=args.restart_above,
-                           fall_restarts=args.fall_restarts, threads=args.threads)
+                           fall_restarts=args.fall_restarts, threads=args.threads,
+                           guided_share=args.guided_share)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

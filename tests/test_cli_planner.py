@@ -30,7 +30,7 @@ def clip_2s(tmp_path_factory) -> Path:
 def test_the_planner_is_the_default_and_reports_its_search(clip_2s, tmp_path, capsys):
     out, report = tmp_path / "o.bvh", tmp_path / "r.json"
     assert main(["inbetween", str(clip_2s), "--out", str(out), "--report", str(report),
-                 "--budget", "40"]) == 0
+                 "--budget", "40", "--no-guided-plan"]) == 0
     rep = json.loads(report.read_text())
     assert rep["controller"].startswith("planner") and rep["reference"] == "kinematic"
     planner = rep["planner"]
@@ -38,6 +38,19 @@ def test_the_planner_is_the_default_and_reports_its_search(clip_2s, tmp_path, ca
     assert planner["segments"] == 20 and planner["physics_steps"] >= 40 * 20 * 24
     assert read_bvh(out).num_frames == 61
     assert "planner (sampling, physical) (kinematic reference)" in capsys.readouterr().out
+
+
+def test_by_default_the_planner_plans_first_guided_by_the_bundled_policy(clip_2s, tmp_path):
+    out, report = tmp_path / "o.bvh", tmp_path / "r.json"
+    assert main(["inbetween", str(clip_2s), "--out", str(out), "--report", str(report),
+                 "--budget", "40", "--restarts", "1", "--fall-restarts", "0"]) == 0
+    planner = json.loads(report.read_text())["planner"]
+    plans = planner.get("restarts")
+    if plans is None:  # the guided plan was close enough and is the report
+        assert planner["samples_per_segment"] == 20 and planner["guide"].startswith("policy")
+    else:  # it missed: the unguided plan followed
+        assert [(p["seed"], p.get("guided", False)) for p in plans] == [(0, True), (0, False)]
+        assert plans[0]["fell"] or plans[0]["key_mpjpe_m"] > 0.10
 
 
 def test_refine_plans_twice_and_reports_the_second_pass(clip_2s, tmp_path, capsys):
@@ -53,7 +66,7 @@ def test_refine_plans_twice_and_reports_the_second_pass(clip_2s, tmp_path, capsy
 def test_restarts_plan_again_while_the_keys_are_missed_and_report_every_plan(clip_2s, tmp_path):
     out, report = tmp_path / "o.bvh", tmp_path / "r.json"
     assert main(["inbetween", str(clip_2s), "--out", str(out), "--report", str(report),
-                 "--budget", "20", "--restarts", "3", "--seed", "3"]) == 0
+                 "--budget", "20", "--restarts", "3", "--seed", "3", "--no-guided-plan"]) == 0
     rep = json.loads(report.read_text())
     plans = rep["planner"]["restarts"]
     # at 20 samples seed 3 misses these keys by more than 10 cm and seed 4 does not: two plans

@@ -246,7 +246,9 @@ def test_every_candidate_blowing_up_is_a_simulation_blow_up(walk_2s):
     (dict(assist=0.5), "the planner is fully physical"),
     (dict(budget=5), "at least 20"),
     (dict(controller="tracker", budget=100), "applies to the planner only"),
-    (dict(policy_file="x.onnx"), "applies only to the policy controller"),
+    (dict(policy_file="x.onnx", guided_plan=False), "applies only to the policy controller"),
+    (dict(controller="tracker", policy_file="x.onnx"), "applies only to the policy controller"),
+    (dict(controller="tracker", guided_plan=False), "guides the planner only"),
     (dict(controller="tracker", guide=True), "guides the planner only"),
     (dict(controller="tracker", planner_config=PlannerConfig()),
      "configuration applies to the planner only"),
@@ -477,3 +479,40 @@ def test_plans_after_falls_go_on_while_every_plan_fell(walk_2s, monkeypatch, res
     if not result.report.fell:
         assert report["seed"] == seeds[-1]
     assert progress == sorted(progress) and progress[-1] == 1.0 and max(progress[:-1]) < 1.0
+
+
+def test_a_guided_first_plan_is_kept_where_it_is_close_enough_else_the_closest_of_all(walk_2s):
+    """The guided first plan is, bit for bit, the guided planner's one-plan run; it is kept
+    alone within ``restart_above_m`` of the keys, else the unguided plans follow and the plan
+    closest to the keys of all is kept, every plan in the report."""
+    from blender_addon.core.metrics import key_errors
+    from blender_addon.core.request import load_policy
+
+    keys, reference = walk_2s
+    policy = load_policy(None)
+
+    def plan(above_m, first=True, guide=None, samples=30):
+        config = PlannerConfig(samples=samples, key_retries=0, restarts=1, fall_restarts=0,
+                               restart_above_m=above_m, guided_share=20 / 30)
+        planner = SamplingPlanner(default_humanoid(), config, guide,
+                                  policy if first else None)
+        return inbetween(keys, controller=planner, humanoid=default_humanoid(),
+                         reference=reference, seed=2)
+
+    guided = plan(0.0, first=False, guide=policy, samples=20)
+    unguided = plan(0.0, first=False)
+    misses = [float(np.mean(key_errors(r.clip, keys)["key_mpjpe_m"][1:]))
+              for r in (guided, unguided)]
+    assert misses[0] != misses[1]
+    near = plan(10.0)
+    np.testing.assert_array_equal(near.sim_qpos, guided.sim_qpos)
+    assert "restarts" not in near.report.to_dict()["planner"]
+    both = plan(0.0)
+    kept = int(np.argmin(misses))
+    np.testing.assert_array_equal(both.sim_qpos, (guided, unguided)[kept].sim_qpos)
+    report = both.report.to_dict()["planner"]
+    assert report["restart_kept"] == kept
+    assert [(r["seed"], r.get("guided", False)) for r in report["restarts"]] == [(2, True),
+                                                                                  (2, False)]
+    assert report["physics_steps"] == sum(r.report.to_dict()["planner"]["physics_steps"]
+                                          for r in (guided, unguided))

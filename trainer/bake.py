@@ -22,7 +22,8 @@ import numpy as np
 MANIFEST = "manifest.json"
 # One plan per clip: a bake is one seed's plan, whatever its key error (the teacher data
 # records what the planner made, and a second plan would double the bake where it misses;
-# a baked fall is cut off by the trainer's reference, so no plans after falls either)
+# a baked fall is cut off by the trainer's reference, so no plans after falls either, and no
+# guided plan: a bake is the unguided planner's, whatever policy is installed)
 BAKE_RESTARTS = 1
 
 
@@ -31,7 +32,7 @@ def bake_config(budget: int, lock_feet: bool = False):
     from blender_addon.core.planner import PlannerConfig
 
     return PlannerConfig(samples=budget, lock_feet=lock_feet, restarts=BAKE_RESTARTS,
-                         fall_restarts=0)
+                         fall_restarts=0, guided_share=0.0)
 
 
 def _file_hash(path: Path) -> str:
@@ -125,6 +126,7 @@ def run_bake(clips, out_dir: str | Path, interval_s: tuple[float, float] = (1.0,
     # bakes made before restarts existed planned each clip once
     before["planner"].setdefault("restarts", 1)
     before["planner"].setdefault("fall_restarts", 0)
+    before["planner"].setdefault("guided_share", 0.0)
     defaults = _planner_record(PlannerConfig())
     for k, v in defaults.items():
         before["planner"].setdefault(k, v)

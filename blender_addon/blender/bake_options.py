@@ -69,6 +69,9 @@ class BakeOptions:
     given with the default controller choose that controller."""
     budget: int | None = None
     """The planner's samples per 0.1 s segment; None: its default."""
+    guided_plan: bool | None = None
+    """The planner's first plan guided by the policy (``InbetweenRequest.guided_plan``); None:
+    its default (on)."""
     refine: bool = False
     """The planner's second, smoothing pass (``InbetweenRequest.refine``)."""
     restarts: int | None = None
@@ -177,6 +180,7 @@ def physics_request(options: BakeOptions, keys, key_frames: np.ndarray, fps: flo
         keys, controller=controller, policy_file=policy, reference=options.reference,
         kinematic_model_file=kinematic, assist=float(options.assist), pushes=pushes,
         random_pushes=random, seed=options.seed, budget=options.budget, refine=options.refine,
+        guided_plan=options.guided_plan,
         restarts=options.restarts, fall_restarts=options.fall_restarts,
         out_fps=float(CONTROL_HZ), key_frames=tuple(float(f) for f in key_frames),
         frame_rate=fps)

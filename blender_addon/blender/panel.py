@@ -197,13 +197,17 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
         if settings.policy_mode == "PLANNER":
             from ..core.planner import estimated_seconds
 
+            layout.prop(settings, "use_guided_plan")
             layout.prop(settings, "budget")
             layout.prop(settings, "use_refine")
             layout.prop(settings, "restarts")
             layout.prop(settings, "fall_restarts")
-            passes = 2 if settings.use_refine else 1
-            layout.label(text=f"about {estimated_seconds(settings.budget, 10.0, passes):.0f} s "
-                              "per 10 s of motion (2 cores)", icon="TIME")
+            plan = estimated_seconds(settings.budget, 10.0, 2 if settings.use_refine else 1)
+            guided = estimated_seconds(settings.budget // 2, 10.0) * settings.use_guided_plan
+            layout.label(text=f"about {guided or plan:.0f} s per 10 s of motion (2 cores)",
+                         icon="TIME")
+            if guided:
+                layout.label(text=f"{guided + plan:.0f} s where the guided plan misses its keys")
             if settings.restarts > 1:
                 layout.label(text=f"up to {settings.restarts}× where a plan misses its keys")
             if settings.fall_restarts > 0:

@@ -98,6 +98,11 @@ class PIB_PG_settings(bpy.types.PropertyGroup):
         name="Samples", default=DEFAULT_SAMPLES, min=MIN_BUDGET, soft_max=4000,
         description="The planner's candidates per 0.1 s of motion: more is slower and more "
                     "robust")
+    use_guided_plan: BoolProperty(
+        name="Guided first plan", default=True,
+        description="Plan first with the bundled policy guiding the search, at half the "
+                    "samples: kept where it stands within 10 cm of the keys, else the unguided "
+                    "plans follow")
     use_refine: BoolProperty(
         name="Smoothing pass", default=False,
         description="Plan a second time around the first plan with smoother PD targets: about "
@@ -197,6 +202,8 @@ def bake_options(settings) -> BakeOptions:
     controller, policy = controller_choice(settings)
     return BakeOptions(controller=controller, policy=policy, seed=settings.seed, pushes=pushes,
                        budget=settings.budget if controller == "planner" else None,
+                       guided_plan=settings.use_guided_plan if controller == "planner"
+                       else None,
                        refine=settings.use_refine and controller == "planner",
                        restarts=settings.restarts if controller == "planner" else None,
                        fall_restarts=settings.fall_restarts if controller == "planner" else None,

@@ -33,6 +33,9 @@ from .rotations import heading_angle, wrap_angle
 from .sim import BatchSim, Push, lead_targets, push_seed, random_pushes
 from .support import chest_tilt_deg, unsupported
 
+# the progress bar's share of the guided first plan: half the samples of the others
+GUIDED_FIRST_SHARE = 0.3
+
 
 class Cancelled(RuntimeError):
     """The user stopped the in-between; nothing was produced."""
@@ -194,40 +197,61 @@ def run_inbetween(keys: Motion, controller: Controller | None = None,
 
 def _best_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps: float,
                t_start: float) -> Iterator[float]:
-    """Plan up to ``planner.config.restarts`` times, from seeds ``seed``, ``seed + 1``, ...,
-    until a plan stands within ``restart_above_m`` of the keys, and up to ``fall_restarts``
-    times more while every plan fell; returns the result whose poses are closest to the keys
-    (key MPJPE, as the results page measures it), a fall always losing. Its report carries
-    that plan's seed, every plan's figures and the physics steps of all of them."""
-    n = max(1, planner.config.restarts)
-    n_falling = n + max(0, planner.config.fall_restarts)
-    good_enough_m = planner.config.restart_above_m
-    # the bar never goes back: the first n plans share [0, 0.9) (all of it without plans
-    # after falls), each plan after falls half of what is left
-    top, reserve = 0.0, 0.9 if n_falling > n else 1.0
-    best, tried = None, []
-    for k in range(n_falling):
-        lo, span = (k * reserve / n, reserve / n) if k < n else (top, (1.0 - top) / 2)
-        motion = yield from _share_of_progress(_planned(run, planner, seed + k), lo, span)
-        top = lo + span
-        res = _result(keys, run, motion, planner.name, seed + k, 0.0, key_frames, out_fps,
-                      time.perf_counter() - t_start)
-        miss = float(np.mean(key_errors(res.clip, keys)["key_mpjpe_m"][1:])) \
-            if keys.num_frames > 1 else 0.0
-        tried.append({"seed": seed + k, "fell": res.report.fell, "key_mpjpe_m": round(miss, 5),
-                      "physics_steps": motion.extra["planner"]["physics_steps"]})
-        if best is None or (res.report.fell, miss) < best[0]:
-            best = ((res.report.fell, miss), res, k)
-        if best[0] <= (False, good_enough_m) or (k + 1 >= n and not best[0][0]):
-            break
-    _, res, kept = best
+    """The guided first plan where the planner has one (``planner.guided_first``), kept if it
+    stands within ``restart_above_m`` of the keys; else (or without one) up to
+    ``planner.config.restarts`` plans from seeds ``seed``, ``seed + 1``, ..., until one stands
+    that close, and up to ``fall_restarts`` more while every plan fell. Returns the result
+    whose poses are closest to the keys (key MPJPE, as the results page measures it), a fall
+    always losing. Its report carries that plan's seed, every plan's figures and the physics
+    steps of all of them."""
+    good_enough = (False, planner.config.restart_above_m)
+
+    def plan(planner_k, k):
+        return _one_plan(keys, run, planner_k, seed + k, key_frames, out_fps, t_start)
+
+    plans, share = [], 0.0  # plans: ((fell, key MPJPE), result, report line)
+    if planner.guided_first is not None:
+        share = GUIDED_FIRST_SHARE
+        plans.append((yield from _share_of_progress(plan(planner.guided_first, 0), 0.0, share)))
+        plans[0][2]["guided"] = True
+    if not plans or plans[0][0] > good_enough:
+        n = max(1, planner.config.restarts)
+        n_falling = n + max(0, planner.config.fall_restarts)
+        # the bar never goes back: the first n plans share [0, 0.9) of what is left (all of
+        # it without plans after falls), each plan after falls half of what is left
+        top, reserve = 0.0, 0.9 if n_falling > n else 1.0
+        chain = []
+        for k in range(n_falling):
+            lo, span = (k * reserve / n, reserve / n) if k < n else (top, (1.0 - top) / 2)
+            top = lo + span
+            chain.append((yield from _share_of_progress(
+                plan(planner, k), share + lo * (1 - share), span * (1 - share))))
+            best = min(r for r, *_ in chain)
+            if best <= good_enough or (k + 1 >= n and not best[0]):
+                break
+        plans += chain
+    kept = min(range(len(plans)), key=lambda i: plans[i][0])
+    res = plans[kept][1]
     yield 1.0
     res.report.wall_time_s = time.perf_counter() - t_start
-    if len(tried) > 1:
+    if len(plans) > 1:
         res.report.extra["planner"].update(
-            restarts=tried, restart_kept=kept,
-            physics_steps=sum(t["physics_steps"] for t in tried))
+            restarts=[line for *_, line in plans], restart_kept=kept,
+            physics_steps=sum(line["physics_steps"] for *_, line in plans))
     return res
+
+
+def _one_plan(keys: Motion, run: _Run, planner, seed: int, key_frames, out_fps: float,
+              t_start: float) -> Iterator[float]:
+    """One whole plan; returns ((fell, key MPJPE), its result, its line of the report)."""
+    motion = yield from _planned(run, planner, seed)
+    res = _result(keys, run, motion, planner.name, seed, 0.0, key_frames, out_fps,
+                  time.perf_counter() - t_start)
+    miss = float(np.mean(key_errors(res.clip, keys)["key_mpjpe_m"][1:])) \
+        if keys.num_frames > 1 else 0.0
+    line = {"seed": seed, "fell": res.report.fell, "key_mpjpe_m": round(miss, 5),
+            "physics_steps": motion.extra["planner"]["physics_steps"]}
+    return (res.report.fell, miss), res, line
 
 
 def _share_of_progress(gen: Iterator, lo: float, span: float) -> Iterator[float]:

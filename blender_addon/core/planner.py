@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -159,6 +159,14 @@ class PlannerConfig:
     fall_restarts: int = 2
     """Further whole plans, beyond ``restarts``, while every plan so far fell: a bake that
     falls is of no use, and another seed often stands (docs/results.md). 0: none."""
+    guided_share: float = 0.5
+    """Samples per segment of a first, policy-guided plan (``planner_guide``) as a share of
+    ``samples`` (0: none), made before the plans above where the planner has a policy for it
+    (``SamplingPlanner``'s ``first_guide_policy``): kept if it stands within
+    ``restart_above_m`` of the keys, else the plans above are made and the closest of all is
+    kept. On Bandai-Namco clips the guided plan hits the keys closer than the unguided at
+    half the samples; off them (CMU) the policy leads it astray and the unguided plans are
+    kept (docs/results.md)."""
     threads: int | None = None
     """Rollout threads; None: every core."""
     weights: CostWeights = field(default_factory=CostWeights)
@@ -248,7 +256,8 @@ class SamplingPlanner:
     velocity_lead_s = 0.1  # PD targets led like the policies' (kd / kp)
     reference = "kinematic"  # the keys' slerp is no gait: sampling around it falls
 
-    def __init__(self, humanoid, config: PlannerConfig = PlannerConfig(), guide_policy=None):
+    def __init__(self, humanoid, config: PlannerConfig = PlannerConfig(), guide_policy=None,
+                 first_guide_policy=None):
         import mujoco
 
         from .kinematics import QposLayout
@@ -258,6 +267,13 @@ class SamplingPlanner:
         self._mj = mujoco
         self.config = config
         self.guide_policy = guide_policy  # a policy whose PD targets are the base, or None
+        # the guided first plan's planner (``PlannerConfig.guided_share``), or None
+        self.guided_first = None
+        guided_samples = int(round(config.samples * config.guided_share))
+        if first_guide_policy is not None and guide_policy is None and guided_samples > 0:
+            self.guided_first = SamplingPlanner(
+                humanoid, replace(config, samples=guided_samples, guided_share=0.0),
+                first_guide_policy)
         xml, self.sensors = planner_xml(humanoid)
         self.model = mujoco.MjModel.from_xml_string(xml)
         # Each segment starts from a saved state, which carries no solver warm start; with the

@@ -86,8 +86,12 @@ class InbetweenRequest:
     defaults. ``budget``, ``refine``, ``restarts`` and ``fall_restarts``, when given, set its
     fields."""
     guide: bool = False
-    """The planner's base corrected by the policy (``policy_file``, or the bundled one) from
+    """Every plan's base corrected by the policy (``policy_file``, or the bundled one) from
     each candidate's state (``core.planner_guide``)."""
+    guided_plan: bool | None = None
+    """The planner's first plan guided by the policy (``PlannerConfig.guided_share``):
+    ``policy_file``, or the bundled one where it is installed. None: on for the planner;
+    False: the unguided plans only."""
     out_fps: float = 30.0
     key_frames: tuple[float, ...] | None = None
     """The user's frame number of each key (for messages); None: times × ``out_fps``."""
@@ -120,9 +124,10 @@ class InbetweenRequest:
         if self.planner_config is not None and self.controller != "planner":
             raise UserError(f"a planner configuration applies to the planner only, not the "
                             f"{self.controller}")
-        if self.guide and self.controller != "planner":
+        if (self.guide or self.guided_plan is not None) and self.controller != "planner":
             raise UserError(f"a policy guides the planner only, not the {self.controller}")
-        if self.policy_file is not None and self.controller != "policy" and not self.guide:
+        if self.policy_file is not None and (self.controller == "tracker" or (
+                self.controller == "planner" and not self.guide and self.guided_plan is False)):
             raise UserError("a policy file applies only to the policy controller and the "
                             "planner's guide")
 
@@ -151,14 +156,15 @@ class Plan:
 def load_controller(controller: str, policy_file: str | None = None,
                     budget: int | None = None, planner_config=None, guide: bool = False,
                     refine: bool = False, restarts: int | None = None,
-                    fall_restarts: int | None = None):
+                    fall_restarts: int | None = None, guided_plan: bool | None = None):
     """(controller, humanoid, PolicySpec or None) for one of ``CONTROLLERS`` (raises
     PolicyError); the panel's policy check calls it too, so it checks what a bake would run.
     ``guide``: the planner's base is corrected by the policy at ``policy_file``; ``refine``:
     the planner makes a second pass with its samples; ``restarts``: its whole plans at most,
-    ``fall_restarts``: its further plans while they fall (None: the config's)."""
+    ``fall_restarts``: its further plans while they fall (None: the config's); ``guided_plan``
+    False: no guided first plan."""
     from .controllers import KeyTracker
-    from .defaults import default_humanoid
+    from .defaults import DEFAULT_POLICY_FILE, default_humanoid
 
     humanoid = default_humanoid()
     if controller == "tracker":
@@ -174,8 +180,14 @@ def load_controller(controller: str, policy_file: str | None = None,
         config = config if restarts is None else replace(config, restarts=int(restarts))
         config = config if fall_restarts is None else replace(config,
                                                               fall_restarts=int(fall_restarts))
+        if guided_plan is False:
+            config = replace(config, guided_share=0.0)
         guide_policy = load_policy(policy_file, humanoid) if guide else None
-        return SamplingPlanner(humanoid, config, guide_policy), humanoid, None
+        first_policy = None
+        if not guide and config.guided_share > 0 and (policy_file is not None
+                                                               or DEFAULT_POLICY_FILE.is_file()):
+            first_policy = load_policy(policy_file, humanoid)
+        return SamplingPlanner(humanoid, config, guide_policy, first_policy), humanoid, None
     policy = load_policy(policy_file, humanoid)
     return policy, humanoid, policy.spec
 
@@ -229,7 +241,8 @@ def prepare(request: InbetweenRequest) -> Plan:
     controller, humanoid, spec = load_controller(request.controller, request.policy_file,
                                                  request.budget, request.planner_config,
                                                  request.guide, request.refine,
-                                                 request.restarts, request.fall_restarts)
+                                                 request.restarts, request.fall_restarts,
+                                                 request.guided_plan)
     kind = request.reference or ref.preferred_reference(controller)
     warnings: list[str] = []
     reference = None

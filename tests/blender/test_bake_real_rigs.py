@@ -123,7 +123,7 @@ def test_a_planner_bake_reports_its_search_and_a_cancel_changes_nothing():
     obj = bandai_rig(30)
     s = obj.physics_inbetween
     s.use_frame_range, s.frame_start, s.frame_end = True, 1, 61  # 2 s: 20 segments
-    s.budget = 40
+    s.budget, s.use_guided_plan = 40, False  # the unguided plans' own budget is reported
     before = action_state(obj)
     with pytest.raises(Cancelled):
         bake(bpy.context.scene, obj, props.bake_options(s), cancel=lambda: True)
@@ -147,6 +147,7 @@ def _expected_s() -> float:
 def test_the_smoothing_pass_is_a_planner_choice_that_doubles_the_expected_time():
     obj = bandai_rig(30)
     s = obj.physics_inbetween
+    s.use_guided_plan = False  # the estimate is the unguided plans' then
 
     assert ("prop", "use_refine", False) in draw(panel.PIB_PT_policy).log
     one = _expected_s()
@@ -155,6 +156,23 @@ def test_the_smoothing_pass_is_a_planner_choice_that_doubles_the_expected_time()
     assert _expected_s() == pytest.approx(2 * one, abs=1) and props.bake_options(s).refine
     s.policy_mode = "TRACKER"  # the other controllers make one pass
     assert not props.bake_options(s).refine
+
+
+def test_the_guided_first_plan_is_a_planner_choice_the_panel_prices():
+    obj = bandai_rig(30)
+    s = obj.physics_inbetween
+    assert ("prop", "use_guided_plan", False) in draw(panel.PIB_PT_policy).log
+    assert s.use_guided_plan and props.bake_options(s).guided_plan is True
+    guided = _expected_s()
+    misses = [t for t in draw(panel.PIB_PT_policy).texts() if "guided plan misses" in t]
+    s.use_guided_plan = False
+    unguided = _expected_s()
+    assert guided == pytest.approx(unguided / 2, abs=1)  # half the samples
+    assert float(misses[0].split()[0]) == pytest.approx(guided + unguided, abs=1)
+    assert props.bake_options(s).guided_plan is False
+    assert not any("guided plan" in t for t in draw(panel.PIB_PT_policy).texts())
+    s.policy_mode = "TRACKER"
+    assert props.bake_options(s).guided_plan is None
 
 
 def test_plans_are_a_planner_choice_and_the_panel_says_what_they_may_cost():
