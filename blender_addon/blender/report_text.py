@@ -103,8 +103,11 @@ def planner_line(summary: dict) -> str:
                   f"({'kept' if p.get('refined') else 'not kept'})")
     if p.get("restarts"):
         fell = all(r["fell"] for r in p["restarts"])
-        second += (f", {len(p['restarts'])} plans (plan {p['restart_kept'] + 1} kept: "
+        guided = " (the first guided by the policy)" if p["restarts"][0].get("guided") else ""
+        second += (f", {len(p['restarts'])} plans{guided} (plan {p['restart_kept'] + 1} kept: "
                    f"{'every plan fell' if fell else 'the standing plan closest to the keys'})")
+    elif p.get("guide"):
+        second += ", guided by the policy"
     return (f"planner: {p['samples_per_segment']} samples, {p['kept_states']} kept per 0.1 s"
             f"{second}; "
             f"{p['backtracks']} backtracks, {p.get('key_retries', 0)} keys replanned; "

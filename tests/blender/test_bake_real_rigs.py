@@ -213,3 +213,8 @@ def test_the_report_names_which_of_several_plans_was_kept():
     assert "2 plans (plan 2 kept: every plan fell)" in planner_line({"planner": planner})
     assert "2 plans" not in planner_line({"planner": {k: v for k, v in planner.items()
                                                       if k != "restarts"}})
+    planner["restarts"][0]["guided"] = True
+    assert "2 plans (the first guided by the policy) (plan 2 kept" in planner_line(
+        {"planner": planner})
+    alone = {k: v for k, v in planner.items() if k != "restarts"}
+    assert "guided by the policy" in planner_line({"planner": {**alone, "guide": "policy p"}})
