@@ -13,6 +13,7 @@ from fixture_paths import BANDAI_10S
 
 from blender_addon.cli import main
 from blender_addon.core.bvh import read_bvh, write_bvh
+from blender_addon.core.planner import DEFAULT_SAMPLES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -163,5 +164,10 @@ def test_bench_reports_the_planner_beside_the_raw_rollout_rate(capsys):
     assert figures["seconds_to_parse_demo_bvh"] > 0
     assert figures["seconds_to_inbetween_10s_clip_kinematic"] > 0
     # A second budget in the same sitting carries its samples in its figures' names.
-    assert figures["planner_samples_per_segment_20samples"] == 20
-    assert 20 * 240 <= figures["planner_physics_steps_per_motion_s_20samples"] < samples * 240
+    # (its guided first plan has half its samples; kept, it is the report's plan)
+    assert figures["planner_samples_per_segment_20samples"] in (10, 20)
+    steps_20 = figures["planner_physics_steps_per_motion_s_20samples"]
+    # the default budget without the guided plan, the same sitting's baseline
+    assert figures["planner_samples_per_segment_unguided"] == DEFAULT_SAMPLES
+    assert not figures["planner_guided_plan_kept_unguided"]
+    assert 10 * 240 <= steps_20 < figures["planner_physics_steps_per_motion_s_unguided"]

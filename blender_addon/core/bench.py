@@ -138,21 +138,25 @@ def planner_figures(motion_s: float = 10.0, budgets: tuple[int | None, ...] = (N
     and wall seconds per second of motion, and its rate as a share of the raw rollout rate of
     the same shape. Several budgets are measured in one sitting so that they compare (this
     machine's speed drifts between sittings); figures of a budget other than the first carry
-    its samples in their names."""
+    its samples in their names. The first budget is measured without the guided first plan
+    too (``_unguided``), the baseline of the same sitting."""
     out: dict = {}
     for i, budget in enumerate(budgets):
         figures = _planner_figures_once(motion_s, budget)
-        suffix = "" if i == 0 else f"_{figures['planner_samples_per_segment']}samples"
+        suffix = "" if i == 0 else f"_{budgets[i] or 'default'}samples"
         out.update({k + suffix: v for k, v in figures.items()})
+    out.update({k + "_unguided": v for k, v in
+                _planner_figures_once(motion_s, budgets[0], guided_plan=False).items()})
     return out
 
 
-def _planner_figures_once(motion_s: float, budget: int | None) -> dict:
+def _planner_figures_once(motion_s: float, budget: int | None,
+                          guided_plan: bool | None = None) -> dict:
     from .request import InbetweenRequest, run
 
     keys = _demo_keys(motion_s)
     t0 = time.perf_counter()
-    *_, result = run(InbetweenRequest(keys, budget=budget))
+    *_, result = run(InbetweenRequest(keys, budget=budget, guided_plan=guided_plan))
     wall = time.perf_counter() - t0
     stats = result.report.to_dict()["planner"]
     raw = rollout_us_per_step(stats["samples_per_segment"], 2)
@@ -169,6 +173,7 @@ def _planner_figures_once(motion_s: float, budget: int | None) -> dict:
             "planner_backtracks": stats["backtracks"],
             "planner_key_retries": stats["key_retries"],
             "planner_plans": len(stats.get("restarts", ())) or 1,  # more where one missed or fell
+            "planner_guided_plan_kept": bool(stats.get("guide")),
             "planner_motion_s": keys.duration_s}
 
 
