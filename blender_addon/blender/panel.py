@@ -195,7 +195,7 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
         if settings.policy_mode == "FILE":
             layout.prop(settings, "policy_path", text="")
         if settings.policy_mode == "PLANNER":
-            from ..core.planner import estimated_seconds
+            from ..core.planner import PlannerConfig, estimated_seconds
 
             layout.prop(settings, "use_guided_plan")
             layout.prop(settings, "budget")
@@ -203,7 +203,8 @@ class PIB_PT_policy(_Sub, bpy.types.Panel):
             layout.prop(settings, "restarts")
             layout.prop(settings, "fall_restarts")
             plan = estimated_seconds(settings.budget, 10.0, 2 if settings.use_refine else 1)
-            guided = estimated_seconds(settings.budget // 2, 10.0) * settings.use_guided_plan
+            guided_samples = PlannerConfig(samples=settings.budget).guided_samples()
+            guided = estimated_seconds(guided_samples, 10.0) * settings.use_guided_plan
             layout.label(text=f"about {guided or plan:.0f} s per 10 s of motion (2 cores)",
                          icon="TIME")
             if guided:

@@ -174,6 +174,10 @@ class PlannerConfig:
     def kept_states(self) -> int:
         return max(1, self.kept or self.samples // 10)
 
+    def guided_samples(self) -> int:
+        """Samples per segment of the guided first plan (0: none)."""
+        return int(round(self.samples * self.guided_share))
+
 
 def key_masks(steps: int, key_steps, key_joints) -> tuple[np.ndarray, np.ndarray | None]:
     """[steps] bool: the steps ending on a key; [steps, J] bool or None: the joints each step's
@@ -269,10 +273,9 @@ class SamplingPlanner:
         self.guide_policy = guide_policy  # a policy whose PD targets are the base, or None
         # the guided first plan's planner (``PlannerConfig.guided_share``), or None
         self.guided_first = None
-        guided_samples = int(round(config.samples * config.guided_share))
-        if first_guide_policy is not None and guide_policy is None and guided_samples > 0:
+        if first_guide_policy is not None and guide_policy is None and config.guided_samples():
             self.guided_first = SamplingPlanner(
-                humanoid, replace(config, samples=guided_samples, guided_share=0.0),
+                humanoid, replace(config, samples=config.guided_samples(), guided_share=0.0),
                 first_guide_policy)
         xml, self.sensors = planner_xml(humanoid)
         self.model = mujoco.MjModel.from_xml_string(xml)

@@ -184,8 +184,8 @@ def load_controller(controller: str, policy_file: str | None = None,
             config = replace(config, guided_share=0.0)
         guide_policy = load_policy(policy_file, humanoid) if guide else None
         first_policy = None
-        if not guide and config.guided_share > 0 and (policy_file is not None
-                                                               or DEFAULT_POLICY_FILE.is_file()):
+        installed = policy_file is not None or DEFAULT_POLICY_FILE.is_file()
+        if not guide and config.guided_samples() > 0 and installed:
             first_policy = load_policy(policy_file, humanoid)
         return SamplingPlanner(humanoid, config, guide_policy, first_policy), humanoid, None
     policy = load_policy(policy_file, humanoid)
