@@ -10,9 +10,10 @@ from fixture_paths import BANDAI_10S
 
 from blender_addon.core.clip import load_bvh_clip
 from blender_addon.core.defaults import CONTROL_HZ, default_humanoid
-from blender_addon.core.features import reference_qpos_qvel
+from blender_addon.core.features import features_from_datas, joint_body_ids, reference_qpos_qvel
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
+from blender_addon.core.observation import observe
 from blender_addon.core.planner import PlannerConfig, SamplingPlanner
 from blender_addon.core.planner_guide import PolicyGuide
 from blender_addon.core.reference import engine_reference
@@ -59,3 +60,28 @@ def test_the_request_guides_the_planner_with_the_bundled_policy():
     assert result.report.to_dict()["planner"]["guide"] == "policy policy.onnx"
     *_, plain = run(InbetweenRequest(keys, budget=20))
     assert plain.report.to_dict()["planner"]["guide"] is None
+
+
+def test_the_guides_observation_is_the_one_after_a_full_forward_pass():
+    # the guide skips collision and the constraint solve: the observation must not change
+    clip = load_bvh_clip(BANDAI_10S).clip
+    keys = keys_every(clip.cut(0, 31), 1.0)
+    reference, _, _ = engine_reference(keys, "kinematic", KinematicModel(DEFAULT_KINEMATIC_FILE))
+    humanoid = default_humanoid()
+    policy = load_policy(None, humanoid)
+    planner = SamplingPlanner(humanoid, PlannerConfig(samples=8, threads=1), policy)
+    qpos, qvel, base = _inputs(planner, reference, 30)
+    guide = PolicyGuide(policy, planner.model, planner.layout, reference.on_skeleton(
+        humanoid.skeleton), base)
+    rng = np.random.default_rng(0)
+    states = np.stack([planner.start_state(q, v) for q, v in zip(qpos[:8], qvel[:8])])
+    states[:, 1:] += rng.normal(0, 0.02, states[:, 1:].shape)  # and in contact, off balance
+    got = guide.observation(states, 5)
+    datas = [mujoco.MjData(planner.model) for _ in states]
+    for d, s in zip(datas, states):
+        mujoco.mj_setState(planner.model, d, s, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_forward(planner.model, d)
+    feats = features_from_datas(planner.model, datas, planner.layout,
+                                joint_body_ids(planner.model))
+    want = observe(feats, guide.obs_keys, np.full(len(states), 5 / CONTROL_HZ))
+    np.testing.assert_array_equal(got, want)

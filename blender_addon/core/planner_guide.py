@@ -53,7 +53,10 @@ class PolicyGuide:
         datas = self._datas(len(states))
         for d, s in zip(datas, states):
             mj.mj_setState(self.model, d, s, self.spec)
-            mj.mj_forward(self.model, d)
+            # the observation reads only kinematics and com velocities: no collision or solve
+            mj.mj_kinematics(self.model, d)
+            mj.mj_comPos(self.model, d)
+            mj.mj_comVel(self.model, d)
         feats = features_from_datas(self.model, datas, self.layout, self.body_ids)
         return observe(feats, self.obs_keys, np.full(len(states), (step + self.step0) / CONTROL_HZ))
 
