@@ -38,6 +38,7 @@ import argparse
 import dataclasses
 import sys
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +61,7 @@ from blender_addon.core.planner import (  # noqa: E402
     sampling_noise_rad,
 )
 from blender_addon.core.request import InbetweenRequest, prepare  # noqa: E402
+from blender_addon.core.sim import push_seed  # noqa: E402
 from trainer.correction import (  # noqa: E402
     CorrectedPolicy,
     distil_targets,
@@ -75,8 +77,16 @@ BASE_POLICY_FILE = Path(__file__).resolve().parent.parent / "trainer/labels/base
 BEFORE_FALL_S = 0.4  # states this close to the policy's fall are lost: every plan dead-ends
 
 
-def _drive(keys, args):
-    """(the request's plan, the driving policy, its stepped run) at assist 0."""
+def _clip_push_seed(path: Path, args) -> int | None:
+    """``--random-pushes``: each clip's own random schedule, the same on every run."""
+    if args.random_pushes is None:
+        return None
+    return push_seed(args.random_pushes, zlib.crc32(path.stem.encode()))
+
+
+def _drive(keys, args, random_push_seed: int | None = None):
+    """(the request's plan, the driving policy, its stepped run) at assist 0, pushed at
+    random where a seed is given."""
     request = InbetweenRequest(keys, controller="policy", policy_file=str(args.policy),
                                kinematic_model_file=str(DEFAULT_KINEMATIC_FILE),
                                reference="kinematic")
@@ -86,7 +96,7 @@ def _drive(keys, args):
         policy = CorrectedPolicy(policy, args.fits, sampling_noise_rad(plan.humanoid,
                                                                        PlannerConfig()))
     return plan, policy, inbetween(keys, controller=policy, humanoid=plan.humanoid,
-                                   reference=plan.reference)
+                                   reference=plan.reference, random_push_seed=random_push_seed)
 
 
 def _keys(path: Path, seconds: float):
@@ -100,7 +110,7 @@ def evaluate(paths: list[Path], args) -> None:
     times, falls = [], 0
     for path in paths:
         keys = _keys(path, args.seconds)
-        fall = _drive(keys, args)[2].report.fall_times_s
+        fall = _drive(keys, args, _clip_push_seed(path, args))[2].report.fall_times_s
         times.append(fall[0] if fall else float(keys.times_s[-1] - keys.times_s[0]))
         falls += bool(fall)
         print(f"{path.stem}: {'fell at' if fall else 'stood for'} {times[-1]:.2f} s", flush=True)
@@ -146,12 +156,14 @@ def distil_file(folders: list[Path], fits: list, out: Path) -> None:
 
 def label_clip(path: Path, args) -> dict:
     keys = _keys(path, args.seconds)
-    plan, policy, driven = _drive(keys, args)
+    pushes_seed = _clip_push_seed(path, args)
+    plan, policy, driven = _drive(keys, args, pushes_seed)
     fall = driven.report.fall_times_s
     config = PlannerConfig(samples=args.samples, restarts=1, fall_restarts=0, key_retries=0,
                            max_backtracks=2, backtrack_growth=1.0, threads=args.threads)
     planner = SamplingPlanner(plan.humanoid, config, guide_policy=policy)
-    inputs = planner_inputs(keys, planner, plan.humanoid, plan.reference)
+    # the labels' windows feel the pushes the policy's run felt
+    inputs = planner_inputs(keys, planner, plan.humanoid, plan.reference, driven.report.pushes)
     sampled = planner.sigma > 0
     last = inputs.steps - config.segment_steps  # a window needs a whole segment
     end = int((fall[0] - BEFORE_FALL_S) * CONTROL_HZ) if fall else last
@@ -182,7 +194,9 @@ def label_clip(path: Path, args) -> dict:
     out = {name: np.asarray(v, dtype=np.float32 if name == "obs" else None)
            for name, v in rows.items()}
     return {**out, "policy_fall_s": np.float64(fall[0] if fall else -1.0),
-            "seeds": np.asarray(args.seeds), "label": np.asarray(args.label)}
+            "seeds": np.asarray(args.seeds), "label": np.asarray(args.label),
+            "push_seed": np.int64(-1 if pushes_seed is None else pushes_seed),
+            "push_start_s": np.asarray([p.start_s for p in driven.report.pushes], np.float64)}
 
 
 def fit(folder: Path) -> None:
@@ -245,6 +259,9 @@ def main(argv: list[str] | None = None) -> int:
                     "DAgger's rounds, each labelled on the policy corrected by the ones before)")
     ap.add_argument("--z-clip", type=float, default=0.0, metavar="SD",
                     help="clip each fit's standardised inputs at ±SD (0: no clip)")
+    ap.add_argument("--random-pushes", type=int, default=None, metavar="SEED",
+                    help="push the driving policy at random (150-300 N, 0.2 s, every 2-4 s; "
+                    "each clip its own schedule from SEED), the labels' windows too")
     ap.add_argument("--evaluate", action="store_true",
                     help="only run the (corrected) policy on the clips: time to its fall")
     ap.add_argument("--export", type=Path, metavar="FILE.onnx",

@@ -56,3 +56,31 @@ def test_a_window_plans_on_from_a_stepped_runs_state_with_the_guide_on_the_clips
     *_, plan = planner.plan(stepped.sim_qpos[start], stepped.sim_qvel[start], seed=0, **w)
     assert plan.qpos.shape[0] == 16 and plan.offsets.shape[0] == 5
     np.testing.assert_array_equal(plan.qpos[0], stepped.sim_qpos[start])
+
+
+def test_the_inputs_carry_the_pushes_a_stepped_run_felt_and_a_window_cuts_them():
+    keys, reference = _walk(4)
+    humanoid = default_humanoid()
+    stepped = inbetween(keys, humanoid=humanoid, reference=reference, random_push_seed=3)
+    pushes = stepped.report.pushes
+    assert pushes
+    planner = SamplingPlanner(humanoid, PlannerConfig(samples=20, key_retries=0, threads=1))
+    inputs = planner_inputs(keys, planner, humanoid, reference, pushes)
+    sub, chest = inputs.substeps, planner.model.body("Chest").id
+    forces = inputs.xfrc.reshape(inputs.steps, sub, planner.model.nbody, 6)
+    for s in range(inputs.steps):
+        active = [p for p in pushes if p.active(s / 30 + 1e-9)]
+        want = sum((p.force_n() for p in active), np.zeros(3))
+        np.testing.assert_allclose(forces[s, :, chest, :3], np.broadcast_to(want, (sub, 3)))
+    assert np.count_nonzero(forces[:, :, np.arange(planner.model.nbody) != chest]) == 0
+    assert np.count_nonzero(forces) > 0
+    first = int(np.ceil(pushes[0].start_s * 30))
+    start = first - 3
+    w = inputs.window(start, 15)
+    np.testing.assert_array_equal(w["xfrc"], inputs.xfrc[start * sub:(start + 15) * sub])
+    # the push acts in the window's plan: the same state and seed plan elsewhere without it
+    plain = planner_inputs(keys, planner, humanoid, reference).window(start, 15)
+    *_, pushed_plan = planner.plan(stepped.sim_qpos[start], stepped.sim_qvel[start], seed=0, **w)
+    *_, plain_plan = planner.plan(stepped.sim_qpos[start], stepped.sim_qvel[start], seed=0,
+                                  **plain)
+    assert not np.allclose(pushed_plan.qpos[-1], plain_plan.qpos[-1], atol=1e-3)

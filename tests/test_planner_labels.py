@@ -83,3 +83,33 @@ def test_evaluate_runs_the_corrected_policy_and_reports_its_time_to_the_fall(tmp
     assert "falls 1/1" in plain and "fell at 1.77 s" in plain  # the bundled policy, as labelled
     assert corrected.startswith(BANDAI_WALK.stem) and "mean time to the fall" in corrected
     assert corrected != plain
+
+
+def test_pushed_labels_follow_each_clips_own_schedule_and_record_its_seed(tmp_path,
+                                                                         monkeypatch):
+    labels = _script()
+    felt = []  # the pushes the labels' windows are given (the real function still runs)
+    real = labels.planner_inputs
+    monkeypatch.setattr(labels, "planner_inputs",
+                        lambda *a, **k: felt.append(a[4]) or real(*a, **k))
+    shipped = SCRIPT.parent.parent / "blender_addon" / "assets" / "policy.onnx"  # stands longer
+    args = ["--label", "improvement", "--candidates", "16", "--seconds", "6", "--every", "0.3",
+            "--policy", str(shipped)]
+    # seed 1 pushes this clip first at 2.04 s, before the shipped policy falls (3.1 s)
+    assert labels.main([str(BANDAI_WALK), "--out", str(tmp_path / "plain"), *args]) == 0
+    assert labels.main([str(BANDAI_WALK), "--out", str(tmp_path / "pushed"), *args,
+                        "--random-pushes", "1"]) == 0
+    plain = np.load(tmp_path / "plain" / f"{BANDAI_WALK.stem}.npz")
+    pushed = np.load(tmp_path / "pushed" / f"{BANDAI_WALK.stem}.npz")
+    assert int(plain["push_seed"]) == -1 and int(pushed["push_seed"]) >= 0
+    assert len(plain["push_start_s"]) == 0 and len(pushed["push_start_s"]) > 0
+    assert felt[0] == [] and [p.start_s for p in felt[1]] == list(pushed["push_start_s"])
+    first = float(pushed["push_start_s"][0])
+    n = min(len(plain["t_s"]), len(pushed["t_s"]))
+    before = pushed["t_s"][:n] <= first
+    assert before.any() and (~before).any()
+    # the same states until the first push, other states after it
+    np.testing.assert_array_equal(pushed["obs"][:n][before], plain["obs"][:n][before])
+    assert not np.allclose(pushed["obs"][:n][~before], plain["obs"][:n][~before])
+    namespace = labels.argparse.Namespace(random_pushes=1)
+    assert labels._clip_push_seed(BANDAI_10S, namespace) != int(pushed["push_seed"])

@@ -364,14 +364,16 @@ def _planned(run: _Run, planner, seed: int) -> Iterator[float]:
 
 
 def planner_inputs(keys: Motion, planner, humanoid: HumanoidModel | None = None,
-                   reference: Motion | None = None) -> PlanInputs:
-    """What the planner takes for ``keys`` and ``reference`` as ``run_inbetween`` plans them
-    (no pushes), to plan windows of the clip from states reached another way; the states of
-    a stepped run of the same keys (``InbetweenResult.sim_qpos``) are on the same steps."""
+                   reference: Motion | None = None, pushes: list[Push] | None = None
+                   ) -> PlanInputs:
+    """What the planner takes for ``keys``, ``reference`` and ``pushes`` as ``run_inbetween``
+    plans them, to plan windows of the clip from states reached another way; the states of
+    a stepped run of the same keys (``InbetweenResult.sim_qpos``) are on the same steps, and
+    its report's pushes are the ones it felt."""
     humanoid = humanoid or build_humanoid(keys.skeleton)
-    run = _set_up(keys, planner, humanoid, reference, [], 0.45)
+    run = _set_up(keys, planner, humanoid, reference, list(pushes or []), 0.45)
     try:
-        return plan_inputs(run, planner, None)
+        return plan_inputs(run, planner, _push_forces(run))
     finally:
         run.sim.close()
 
