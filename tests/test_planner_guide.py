@@ -28,14 +28,19 @@ def _inputs(planner, reference, steps):
     return qpos, qvel, base
 
 
-def test_a_guided_plan_asks_the_policy_at_every_step_of_every_candidate_and_replays():
-    clip = load_bvh_clip(BANDAI_10S).clip
-    keys = keys_every(clip.cut(0, 61), 1.0)
+def _walk_planner(frames: int, config: PlannerConfig):
+    """The bundled walk's first ``frames``' reference, the humanoid, the bundled policy and a
+    planner guided by it."""
+    keys = keys_every(load_bvh_clip(BANDAI_10S).clip.cut(0, frames), 1.0)
     reference, _, _ = engine_reference(keys, "kinematic", KinematicModel(DEFAULT_KINEMATIC_FILE))
     humanoid = default_humanoid()
     policy = load_policy(None, humanoid)
+    return reference, humanoid, policy, SamplingPlanner(humanoid, config, policy)
+
+
+def test_a_guided_plan_asks_the_policy_at_every_step_of_every_candidate_and_replays():
     config = PlannerConfig(samples=30, key_retries=0, threads=1)
-    planner = SamplingPlanner(humanoid, config, policy)
+    reference, humanoid, policy, planner = _walk_planner(61, config)
     steps = 60
     qpos, qvel, base = _inputs(planner, reference, steps)
     on_body = reference.on_skeleton(humanoid.skeleton)
@@ -64,12 +69,7 @@ def test_the_request_guides_the_planner_with_the_bundled_policy():
 
 def test_the_guides_observation_is_the_one_after_a_full_forward_pass():
     # the guide skips collision and the constraint solve: the observation must not change
-    clip = load_bvh_clip(BANDAI_10S).clip
-    keys = keys_every(clip.cut(0, 31), 1.0)
-    reference, _, _ = engine_reference(keys, "kinematic", KinematicModel(DEFAULT_KINEMATIC_FILE))
-    humanoid = default_humanoid()
-    policy = load_policy(None, humanoid)
-    planner = SamplingPlanner(humanoid, PlannerConfig(samples=8, threads=1), policy)
+    reference, humanoid, policy, planner = _walk_planner(31, PlannerConfig(samples=8, threads=1))
     qpos, qvel, base = _inputs(planner, reference, 30)
     guide = PolicyGuide(policy, planner.model, planner.layout, reference.on_skeleton(
         humanoid.skeleton), base)
