@@ -131,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="key MPJPE (m) a plan must miss by for another to be made (0: always)")
     p.add_argument("--fall-restarts", type=int, default=PlannerConfig().fall_restarts,
                    help="further whole plans, beyond --restarts, while every plan fell")
+    p.add_argument("--guided-jerk", type=float, default=PlannerConfig().guided_jerk,
+                   help="weight of a jerk cost in a guided plan's selection")
     p.add_argument("--guided-share", type=float, default=PlannerConfig().guided_share,
                    help="samples of the first, policy-guided plan as a share of --samples "
                         "(0: none)")
@@ -161,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
                            kept=args.kept, restarts=args.restarts,
                            restart_above_m=args.restart_above,
                            fall_restarts=args.fall_restarts, threads=args.threads,
-                           guided_share=args.guided_share)
+                           guided_share=args.guided_share, guided_jerk=args.guided_jerk)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

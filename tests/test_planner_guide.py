@@ -85,3 +85,20 @@ def test_the_guides_observation_is_the_one_after_a_full_forward_pass():
                                 joint_body_ids(planner.model))
     want = observe(feats, guide.obs_keys, np.full(len(states), 5 / CONTROL_HZ))
     np.testing.assert_array_equal(got, want)
+
+
+def test_a_jerk_cost_in_the_guided_plan_acts_there_only():
+    def plans(jerk):
+        config = PlannerConfig(samples=30, key_retries=0, threads=1, guided_jerk=jerk)
+        reference, humanoid, policy, planner = _walk_planner(31, config)
+        qpos, qvel, base = _inputs(planner, reference, 30)
+        guide = PolicyGuide(policy, planner.model, planner.layout, reference.on_skeleton(
+            humanoid.skeleton), base)
+        args = (qpos[0], qvel[0], base, qpos[1:], qvel[1:], np.array([29]))
+        *_, guided = planner.plan(*args, guide=guide)
+        *_, plain = planner.plan(*args)
+        return guided, plain
+
+    (guided0, plain0), (guided2, plain2) = plans(0.0), plans(2.0)
+    np.testing.assert_array_equal(plain0.qpos, plain2.qpos)  # unguided: the weight is ignored
+    assert not np.array_equal(guided0.qpos, guided2.qpos)

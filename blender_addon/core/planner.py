@@ -167,6 +167,11 @@ class PlannerConfig:
     kept. On Bandai-Namco clips the guided plan hits the keys closer than the unguided at
     half the samples; off them (CMU) the policy leads it astray and the unguided plans are
     kept (docs/results.md)."""
+    guided_jerk: float = 0.0
+    """Weight of a jerk cost in a guided plan's selection (as ``refine_jerk``, on
+    ``refine_jerk_kept_share`` of its kept states; 0: none). At 0.5 on six validation clips
+    at two seeds: a quarter less jerk on the walks, none on the runs, the keys 0.2 cm closer
+    at one seed and 1.3 cm further at the other (docs/training-log.md): off."""
     threads: int | None = None
     """Rollout threads; None: every core."""
     weights: CostWeights = field(default_factory=CostWeights)
@@ -337,7 +342,8 @@ class SamplingPlanner:
         stats = PlanStats()
         c = self.config
         share = c.samples / (c.samples + c.refine_samples)
-        runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc, joints, guide)
+        runner = _Runner(self, rollout, base_ctrl, ref, at_key, xfrc, joints, guide,
+                         jerk=c.guided_jerk if guide is not None else 0.0)
         try:
             beams = yield from self._chain(runner, root, c.samples, rng, stats, key_steps, share)
         finally:
