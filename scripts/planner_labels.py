@@ -3,7 +3,7 @@ them the state decides.
 
     python scripts/planner_labels.py CLIP.bvh ... --out DIR [--seconds 4] [--every 0.1]
         [--horizon 0.5] [--seeds 0 1] [--label chosen|improvement] [--candidates 256]
-        [--samples 550] [--policy FILE] [--threads 1]
+        [--samples 550] [--policy FILE] [--threads 1] [--random-pushes SEED]
     python scripts/planner_labels.py --fit DIR
     python scripts/planner_labels.py CLIP.bvh ... --evaluate [--correct DIR:GAIN ...]
     python scripts/planner_labels.py --fit-mlp DIR --out FIT.npz
@@ -16,7 +16,8 @@ policy, plans ``--horizon`` s on at each seed. A label is the first 0.1 s segmen
 offset over the policy's PD targets, in units of the sampling noise, on the sampled joints:
 what the search would add to the policy there. With ``--label improvement`` it is instead the
 policy's one-step improvement there (``core.improvement``: ``--candidates`` offsets held for
-0.1 s, the policy alone to the horizon, weighted by the planner's cost). One
+0.1 s, the policy alone to the horizon, weighted by the planner's cost). With
+``--random-pushes`` the policy's run is pushed at random and the windows feel the same pushes. One
 ``DIR/<clip>.npz`` per clip (the policy's observation at each state too); clips already there
 are skipped, so a run resumes.
 
