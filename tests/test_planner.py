@@ -265,13 +265,14 @@ def test_a_request_the_planner_cannot_take_is_refused_before_anything_runs(walk_
 
 
 def test_the_request_plans_by_default_on_the_learned_reference(walk_2s):
-    *_, result = run(InbetweenRequest(walk_2s[0], budget=30))
+    # the unguided plans' budget (the guided first plan's, half of it, is tested below)
+    *_, result = run(InbetweenRequest(walk_2s[0], budget=30, guided_plan=False))
     report = result.report.to_dict()
     assert report["controller"] == SamplingPlanner.name
     assert report["reference"] == "kinematic"
     assert report["planner"]["samples_per_segment"] == 30
     assert report["planner"]["kept_states"] == 3
-    *_, tuned = run(InbetweenRequest(walk_2s[0], budget=30,
+    *_, tuned = run(InbetweenRequest(walk_2s[0], budget=30, guided_plan=False,
                                      planner_config=_one_plan(samples=99, key_retries=0)))
     assert tuned.report.to_dict()["planner"]["samples_per_segment"] == 30  # the budget wins
     assert tuned.report.to_dict()["planner"]["key_retries"] == 0

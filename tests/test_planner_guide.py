@@ -63,7 +63,7 @@ def test_the_request_guides_the_planner_with_the_bundled_policy():
     keys = keys_every(clip.cut(0, 31), 1.0)
     *_, result = run(InbetweenRequest(keys, budget=20, guide=True))
     assert result.report.to_dict()["planner"]["guide"] == "policy policy.onnx"
-    *_, plain = run(InbetweenRequest(keys, budget=20))
+    *_, plain = run(InbetweenRequest(keys, budget=20, guided_plan=False))
     assert plain.report.to_dict()["planner"]["guide"] is None
 
 
