@@ -6,7 +6,7 @@ import numpy as np
 from fixture_paths import BANDAI_10S
 
 from blender_addon.core.clip import load_bvh_clip
-from blender_addon.core.defaults import default_humanoid
+from blender_addon.core.defaults import CONTROL_HZ, default_humanoid
 from blender_addon.core.engine import inbetween, planner_inputs
 from blender_addon.core.keyframes import keys_every
 from blender_addon.core.kinematic_model import DEFAULT_KINEMATIC_FILE, KinematicModel
@@ -69,12 +69,12 @@ def test_the_inputs_carry_the_pushes_a_stepped_run_felt_and_a_window_cuts_them()
     sub, chest = inputs.substeps, planner.model.body("Chest").id
     forces = inputs.xfrc.reshape(inputs.steps, sub, planner.model.nbody, 6)
     for s in range(inputs.steps):
-        active = [p for p in pushes if p.active(s / 30 + 1e-9)]
+        active = [p for p in pushes if p.active(s / CONTROL_HZ + 1e-9)]
         want = sum((p.force_n() for p in active), np.zeros(3))
         np.testing.assert_allclose(forces[s, :, chest, :3], np.broadcast_to(want, (sub, 3)))
     assert np.count_nonzero(forces[:, :, np.arange(planner.model.nbody) != chest]) == 0
     assert np.count_nonzero(forces) > 0
-    first = int(np.ceil(pushes[0].start_s * 30))
+    first = int(np.ceil(pushes[0].start_s * CONTROL_HZ))
     start = first - 3
     w = inputs.window(start, 15)
     np.testing.assert_array_equal(w["xfrc"], inputs.xfrc[start * sub:(start + 15) * sub])

@@ -92,10 +92,16 @@ def test_pushed_labels_follow_each_clips_own_schedule_and_record_its_seed(tmp_pa
     real = labels.planner_inputs
     monkeypatch.setattr(labels, "planner_inputs",
                         lambda *a, **k: felt.append(a[4]) or real(*a, **k))
-    shipped = SCRIPT.parent.parent / "blender_addon" / "assets" / "policy.onnx"  # stands longer
+    # a driver that stands longer than the base policy, made of committed fits that no later
+    # round changes (the shipped file does): rounds 1-8, standing to 3.1 s on this clip
+    labels_dir = SCRIPT.parent.parent / "trainer" / "labels"
+    rounds = ["improvement_round1:10", "improvement_round2:3", "fits/round3_mlp64.npz:3",
+              "fits/round4_mlp64.npz:2", "fits/round5_mlp64.npz:2", "fits/round6_mlp64.npz:1",
+              "fits/round7_mlp64.npz:1", "fits/round8_mlp64.npz:1"]
+    driver = [a for r in rounds for a in ("--correct", str(labels_dir / r))] + ["--z-clip", "3"]
     args = ["--label", "improvement", "--candidates", "16", "--seconds", "6", "--every", "0.3",
-            "--policy", str(shipped)]
-    # seed 1 pushes this clip first at 2.04 s, before the shipped policy falls (3.1 s)
+            *driver]
+    # seed 1 pushes this clip first at 2.04 s, before that driver falls
     assert labels.main([str(BANDAI_WALK), "--out", str(tmp_path / "plain"), *args]) == 0
     assert labels.main([str(BANDAI_WALK), "--out", str(tmp_path / "pushed"), *args,
                         "--random-pushes", "1"]) == 0
