@@ -13,7 +13,7 @@ from fixture_paths import BANDAI_10S
 
 from blender_addon.cli import main
 from blender_addon.core.bvh import read_bvh, write_bvh
-from blender_addon.core.planner import DEFAULT_SAMPLES
+from blender_addon.core.planner import DEFAULT_SAMPLES, PlannerConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -154,7 +154,9 @@ def test_bench_reports_the_planner_beside_the_raw_rollout_rate(capsys):
                  "--planner-budgets", "20"]) == 0
     figures = json.loads(capsys.readouterr().out)
     samples = figures["planner_samples_per_segment"]
-    assert figures["planner_physics_steps_per_motion_s"] >= samples * 240
+    # each segment simulates samples // kept candidates from each of its kept states (270 of 275)
+    kept = PlannerConfig(samples=samples).kept_states()
+    assert figures["planner_physics_steps_per_motion_s"] >= samples // kept * kept * 240
     # A rate, not a timing gate: the share is the raw rate over the planner's, both measured.
     raw_us = figures["rollout_us_per_physics_step_2threads"]
     planner_us = figures["planner_us_per_physics_step"]
