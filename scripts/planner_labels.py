@@ -6,7 +6,7 @@ them the state decides.
         [--samples 550] [--policy FILE] [--threads 1] [--random-pushes SEED]
     python scripts/planner_labels.py --fit DIR
     python scripts/planner_labels.py CLIP.bvh ... --evaluate [--correct DIR:GAIN ...]
-    python scripts/planner_labels.py --fit-mlp DIR --out FIT.npz
+    python scripts/planner_labels.py --fit-mlp DIR [DIR ...] --out FIT.npz
     python scripts/planner_labels.py --export FILE.onnx --correct DIR:GAIN ...
     python scripts/planner_labels.py --distil DIR ... --correct DIR:GAIN ... --out FIT.npz
 
@@ -132,13 +132,13 @@ def export(args) -> None:
           f"on {len(obs)} labelled states, ONNX parity {done['parity_max_abs']:.2g}")
 
 
-def fit_mlp_file(folder: Path, out: Path) -> None:
-    """``--fit-mlp``: the MLP fit of a folder's labels (seeds averaged), saved for --correct."""
+def fit_mlp_file(folders: list[Path], out: Path) -> None:
+    """``--fit-mlp``: the MLP fit of the folders' labels (seeds averaged), saved for --correct."""
     from trainer.correction_mlp import fit_mlp
 
-    obs, labels = stacked(label_parts(folder))
+    obs, labels = stacked(label_parts(*folders))
     save_fit(fit_mlp(obs, labels.mean(1)), out)
-    print(f"wrote {out}: an MLP fit of {len(obs)} states of {folder}")
+    print(f"wrote {out}: an MLP fit of {len(obs)} states of {' + '.join(map(str, folders))}")
 
 
 def distil_file(folders: list[Path], fits: list, out: Path) -> None:
@@ -236,8 +236,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("clips", nargs="*", type=Path)
     ap.add_argument("--out", type=Path)
     ap.add_argument("--fit", type=Path, help="a folder of labels to measure")
-    ap.add_argument("--fit-mlp", type=Path, metavar="DIR", help="fit a small MLP to DIR's "
-                    "labels and save it to --out FIT.npz (needs torch: the trainer's venv)")
+    ap.add_argument("--fit-mlp", type=Path, nargs="+", metavar="DIR", help="fit a small MLP "
+                    "to the folders' labels together and save it to --out FIT.npz (needs "
+                    "torch: the trainer's venv)")
     ap.add_argument("--distil", type=Path, nargs="+", metavar="DIR",
                     help="fit one MLP to the --correct stack on these folders' states and save "
                     "it to --out FIT.npz (the trainer's venv)")

@@ -82,12 +82,16 @@ def ridge_fit(x: np.ndarray, y: np.ndarray, lam: float = RIDGE_LAMBDA,
     return CorrectionFit(mean, scale, ((w, ym),), probe_states(x), z_clip)
 
 
-def label_parts(folder: Path) -> list:
-    """The folder's per-clip label files that hold any state; none at all is an error."""
-    parts = [np.load(f) for f in sorted(Path(folder).glob("*.npz"))]
+def label_parts(*folders: Path) -> list:
+    """The folders' per-clip label files that hold any state, in the order of their names (so
+    a fit of several folders equals the fit of one folder holding all their files); none at all
+    is an error."""
+    files = sorted((f for folder in folders for f in Path(folder).glob("*.npz")),
+                   key=lambda f: f.name)
+    parts = [np.load(f) for f in files]
     parts = [p for p in parts if len(p["t_s"])]
     if not parts:
-        raise SystemExit(f"{folder}: no labels")
+        raise SystemExit(f"{', '.join(map(str, folders))}: no labels")
     return parts
 
 

@@ -54,6 +54,27 @@ def test_fit_mlp_writes_a_fit_that_correct_loads(tmp_path, capsys):
     assert np.all(np.isfinite(fit.predict(x)))
 
 
+def test_fit_mlp_of_two_folders_equals_the_fit_of_one_folder_holding_their_files(tmp_path):
+    rng = np.random.default_rng(3)
+    for name in ("a", "b", "both"):
+        (tmp_path / name).mkdir()
+    for clip in range(3):
+        x, y = _nonlinear(rng, 30)
+        for name in ("a" if clip != 1 else "b", "both"):
+            np.savez(tmp_path / name / f"clip{clip}.npz", t_s=np.arange(30) * 0.1,
+                     obs=x.astype(np.float32), labels=np.stack([y, y - 0.01], axis=1))
+    spec = importlib.util.spec_from_file_location("planner_labels", SCRIPT)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    two, one = tmp_path / "two.npz", tmp_path / "one.npz"
+    assert script.main(["--fit-mlp", str(tmp_path / "b"), str(tmp_path / "a"),
+                        "--out", str(two)]) == 0
+    assert script.main(["--fit-mlp", str(tmp_path / "both"), "--out", str(one)]) == 0
+    x, _ = _nonlinear(rng, 20)
+    np.testing.assert_array_equal(parse_correction(f"{two}:1")[1].predict(x),
+                                  parse_correction(f"{one}:1")[1].predict(x))
+
+
 def test_distil_fits_one_network_to_a_stack_of_fits_on_the_folders_states(tmp_path, capsys):
     rng = np.random.default_rng(2)
     folders = []
