@@ -14,6 +14,13 @@ from trainer.correction_mlp import fit_mlp
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "planner_labels.py"
 
 
+def _script():
+    spec = importlib.util.spec_from_file_location("planner_labels", SCRIPT)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    return script
+
+
 def _nonlinear(rng, n, dim=OBS_DIM):
     x = rng.normal(size=(n, dim))
     y = np.stack([np.abs(x[:, 0]) - 0.8, np.maximum(x[:, 1] * x[:, 2], 0.0) - 0.4], axis=1)
@@ -43,9 +50,7 @@ def test_fit_mlp_writes_a_fit_that_correct_loads(tmp_path, capsys):
         x, y = _nonlinear(rng, 40)
         np.savez(labels / f"clip{clip}.npz", t_s=np.arange(40) * 0.1, obs=x.astype(np.float32),
                  labels=np.stack([y, y + 0.01], axis=1), policy_fall_s=np.float64(4.2))
-    spec = importlib.util.spec_from_file_location("planner_labels", SCRIPT)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = _script()
     out = tmp_path / "fit.npz"
     assert script.main(["--fit-mlp", str(labels), "--out", str(out)]) == 0
     assert "an MLP fit of 120 states" in capsys.readouterr().out
@@ -63,9 +68,7 @@ def test_fit_mlp_of_two_folders_equals_the_fit_of_one_folder_holding_their_files
         for name in ("a" if clip != 1 else "b", "both"):
             np.savez(tmp_path / name / f"clip{clip}.npz", t_s=np.arange(30) * 0.1,
                      obs=x.astype(np.float32), labels=np.stack([y, y - 0.01], axis=1))
-    spec = importlib.util.spec_from_file_location("planner_labels", SCRIPT)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = _script()
     two, one = tmp_path / "two.npz", tmp_path / "one.npz"
     assert script.main(["--fit-mlp", str(tmp_path / "b"), str(tmp_path / "a"),
                         "--out", str(two)]) == 0
@@ -87,9 +90,7 @@ def test_distil_fits_one_network_to_a_stack_of_fits_on_the_folders_states(tmp_pa
                      obs=x.astype(np.float32), labels=np.stack([y, y], axis=1),
                      policy_fall_s=np.float64(-1.0))
         folders.append(str(folder))
-    spec = importlib.util.spec_from_file_location("planner_labels", SCRIPT)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = _script()
     out = tmp_path / "one.npz"
     argv = ["--distil", *folders, "--correct", f"{folders[0]}:2", "--correct",
             f"{folders[1]}:0.5", "--out", str(out)]
