@@ -136,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--guided-share", type=float, default=PlannerConfig().guided_share,
                    help="samples of the first, policy-guided plan as a share of --samples "
                         "(0: none)")
+    p.add_argument("--guided-noise", type=float, default=PlannerConfig().guided_noise_scale,
+                   help="the guided first plan's sampling noise as a share of --noise")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=None, help="cut each clip to this length")
@@ -163,7 +165,8 @@ def main(argv: list[str] | None = None) -> int:
                            kept=args.kept, restarts=args.restarts,
                            restart_above_m=args.restart_above,
                            fall_restarts=args.fall_restarts, threads=args.threads,
-                           guided_share=args.guided_share, guided_jerk=args.guided_jerk)
+                           guided_share=args.guided_share, guided_jerk=args.guided_jerk,
+                           guided_noise_scale=args.guided_noise)
     rows = []
     for path in args.clips:
         row = evaluate_clip(path, config, args.seconds, args.random_pushes, args.kinematic_model,

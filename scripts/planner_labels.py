@@ -196,6 +196,7 @@ def label_clip(path: Path, args) -> dict:
            for name, v in rows.items()}
     return {**out, "policy_fall_s": np.float64(fall[0] if fall else -1.0),
             "seeds": np.asarray(args.seeds), "label": np.asarray(args.label),
+            "horizon_s": np.float64(args.horizon),
             "push_seed": np.int64(-1 if pushes_seed is None else pushes_seed),
             "push_start_s": np.asarray([p.start_s for p in driven.report.pushes], np.float64)}
 

@@ -483,24 +483,25 @@ def test_plans_after_falls_go_on_while_every_plan_fell(walk_2s, monkeypatch, res
 
 
 def test_a_guided_first_plan_is_kept_where_it_is_close_enough_else_the_closest_of_all(walk_2s):
-    """The guided first plan is, bit for bit, the guided planner's one-plan run; it is kept
-    alone within ``restart_above_m`` of the keys, else the unguided plans follow and the plan
-    closest to the keys of all is kept, every plan in the report."""
+    """The guided first plan is, bit for bit, the guided planner's one-plan run at its own
+    noise; it is kept alone within ``restart_above_m`` of the keys, else the unguided plans
+    follow and the plan closest to the keys of all is kept, every plan in the report."""
     from blender_addon.core.metrics import key_errors
     from blender_addon.core.request import load_policy
 
     keys, reference = walk_2s
     policy = load_policy(None)
 
-    def plan(above_m, first=True, guide=None, samples=30):
+    def plan(above_m, first=True, guide=None, samples=30, noise_scale=1.0):
         config = PlannerConfig(samples=samples, key_retries=0, restarts=1, fall_restarts=0,
-                               restart_above_m=above_m, guided_share=20 / 30)
+                               restart_above_m=above_m, guided_share=20 / 30,
+                               noise_scale=noise_scale, guided_noise_scale=0.5)
         planner = SamplingPlanner(default_humanoid(), config, guide,
                                   policy if first else None)
         return inbetween(keys, controller=planner, humanoid=default_humanoid(),
                          reference=reference, seed=2)
 
-    guided = plan(0.0, first=False, guide=policy, samples=20)
+    guided = plan(0.0, first=False, guide=policy, samples=20, noise_scale=0.5)
     unguided = plan(0.0, first=False)
     misses = [float(np.mean(key_errors(r.clip, keys)["key_mpjpe_m"][1:]))
               for r in (guided, unguided)]

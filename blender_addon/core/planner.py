@@ -167,6 +167,10 @@ class PlannerConfig:
     kept. On Bandai-Namco clips the guided plan hits the keys closer than the unguided at
     half the samples; off them (CMU) the policy leads it astray and the unguided plans are
     kept (docs/results.md)."""
+    guided_noise_scale: float = 1.0
+    """The guided plan's sampling noise as a share of the unguided plans' (``noise_scale``):
+    the policy's feedback keeps the body up, so smaller offsets suffice there, and the
+    offsets are most of the planner's jerk."""
     guided_jerk: float = 0.0
     """Weight of a jerk cost in a guided plan's selection (as ``refine_jerk``, on
     ``refine_jerk_kept_share`` of its kept states; 0: none). At 0.5 on six validation clips
@@ -280,7 +284,8 @@ class SamplingPlanner:
         self.guided_first = None
         if first_guide_policy is not None and guide_policy is None and config.guided_samples():
             self.guided_first = SamplingPlanner(
-                humanoid, replace(config, samples=config.guided_samples(), guided_share=0.0),
+                humanoid, replace(config, samples=config.guided_samples(), guided_share=0.0,
+                                  noise_scale=config.noise_scale * config.guided_noise_scale),
                 first_guide_policy)
         xml, self.sensors = planner_xml(humanoid)
         self.model = mujoco.MjModel.from_xml_string(xml)
