@@ -61,10 +61,11 @@ def test_a_clip_too_short_for_two_keys_is_skipped_with_its_reason(tmp_path, caps
 
 def test_the_improvement_label_is_the_cost_weighted_offset_of_each_state(tmp_path):
     args = ["--out", str(tmp_path), "--label", "improvement", "--candidates", "16",
-            "--seconds", "2", "--every", "0.3"]
+            "--seconds", "2", "--every", "0.3", "--horizon", "0.4"]
     assert _script().main([str(BANDAI_10S), *args]) == 0
     got = np.load(tmp_path / f"{BANDAI_10S.stem}.npz")
     assert str(got["label"]) == "improvement" and got["labels"].shape[1] == 2
+    assert float(got["horizon_s"]) == 0.4  # each file says how far its candidates were scored
     assert np.all(np.isfinite(got["labels"])) and np.abs(got["labels"]).max() > 0
     assert np.all(got["dead_ends"] == 0)
 

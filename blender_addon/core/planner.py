@@ -171,7 +171,8 @@ class PlannerConfig:
     """The guided first plan's sampling noise as a share of the unguided plans'
     (``noise_scale``). Smaller offsets mean less jerk, but the plan then stands within 10 cm
     of the keys only where the policy knows the motion: at 0.3 on 8 of 16 held-out ds-2 clips
-    (15 at 1), no ds-1 or CMU clip, and it fell under pushes (docs/results.md): 1."""
+    (15 at 1), no ds-1 or CMU clip, and it fell under pushes (docs/results.md), so the
+    default is 1."""
     guided_jerk: float = 0.0
     """Weight of a jerk cost in a guided plan's selection (as ``refine_jerk``, on
     ``refine_jerk_kept_share`` of its kept states; 0: none). At 0.5 on six validation clips

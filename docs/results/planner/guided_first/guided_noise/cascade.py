@@ -4,23 +4,20 @@ Run from the repository root: python docs/results/planner/guided_first/guided_no
 The low-noise guided plan (``*_noise0.3.json``: ``scripts/planner_eval.py CLIPS --guide
 --samples 275 --restarts 1 --fall-restarts 0 --seed 0 --threads 1 --noise 0.3``) is kept where
 it stands within 10 cm of the keys; else the default follows (``guided_first/default/``) and the
-closer of the two is kept, a fall always losing. The ds-1, CMU and pushed runs were stopped
-early, so those sets are compared on the clips they reached.
+closer of the two is kept, a fall always losing (``compose.composed``'s rule, with the default
+in place of the unguided plans). The ds-1, CMU and pushed runs were stopped early, so those
+sets are compared on the clips they reached.
 """
 
 import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, "scripts")
+sys.path[:0] = ["scripts", "docs/results/planner/guided_first"]
+from compose import ABOVE_M, _rank, composed  # noqa: E402
 from planner_eval import summary  # noqa: E402
 
 HERE = Path("docs/results/planner/guided_first")
-ABOVE_M = 0.10  # PlannerConfig.restart_above_m
-
-
-def _rank(row: dict) -> tuple[bool, float]:
-    return bool(row["fell"]), row["key_mpjpe_m"]
 
 
 def _line(s: dict) -> str:
@@ -33,13 +30,7 @@ for name in ("validation", "heldout_styles", "heldout_styles_ds1", "cmu",
              "heldout_styles_pushes"):
     low = json.loads((HERE / "guided_noise" / f"{name}_noise0.3.json").read_text())["rows"]
     default = json.loads((HERE / "default" / f"{name}.json").read_text())["rows"][:len(low)]
-    rows = []
-    for first, after in zip(low, default):
-        if _rank(first) <= (False, ABOVE_M):
-            rows.append(first)
-            continue
-        kept = first if _rank(first) < _rank(after) else after
-        rows.append({**kept, "physics_steps": first["physics_steps"] + after["physics_steps"]})
+    rows = [composed(first, after) for first, after in zip(low, default)]
     held = sum(_rank(r) <= (False, ABOVE_M) for r in low)
     print(f"{name}, {len(rows)} clips, the low-noise plan kept on {held}\n"
           f"  default: {_line(summary(default))}\n  with it: {_line(summary(rows))}")
