@@ -72,6 +72,10 @@ class EnvConfig:
     """Training reward: "product" (the ScaDiver reward, the figure every report uses) or
     "sum" (the same terms added, ``core.reward.additive_reward``). Logs and evaluation always
     report the product."""
+    alive_bonus: float = 0.0
+    """Added to the training reward at every step that does not end in a fall (not to what
+    the low-reward end averages; logs and evaluation report the imitation reward without it):
+    staying up pays on its own."""
     velocity_kernel: float = 1.0
     """k of the joint-velocity term in the training reward (ScaDiver's: 1). Logs and evaluation
     always report the product with k = 1. Measured: 0.1 (DeepMimic's scale) raised the
@@ -93,6 +97,12 @@ class EnvConfig:
     assist dial applies it), so a shipped policy also works with the dial turned up."""
     assist_range: tuple[float, float] = (0.0, 1.0)
     """An assisted episode's assist level (uniform range within [0, 1])."""
+    base_policy: str = ""
+    """An exported policy (ONNX; the add-on's, corrections included) whose PD targets replace
+    the keys' slerp as the residual base: PPO then trains a correction on top of it, in units
+    of the planner's sampling noise σ on the coordinates it samples (0 elsewhere), and
+    ``trainer export`` folds that correction into the base file. Its spec must match
+    ``observation``, ``reference`` and ``velocity_lead_s``. Empty: the keys' slerp."""
     failure_weight: float = 0.7
     """Share of episode starts drawn towards 1 s segments where episodes failed recently
     (0: uniform over clips and times)."""
@@ -100,6 +110,11 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class PolicyConfig:
+    actor: str = "encoder_decoder"
+    """"encoder_decoder": the paper's actor; "mlp": a plain MLP of ``actor_dims`` on the whole
+    observation (a correction on a ``base_policy``: the form ``trainer.correction`` folds)."""
+    actor_dims: tuple[int, ...] = (256, 256)
+    """Hidden layers of the "mlp" actor."""
     encoder_dims: tuple[int, ...] = (256, 256)
     """Hidden layers of the keyframe encoder."""
     latent_dim: int = 64
@@ -181,12 +196,13 @@ class TrainConfig:
 
 
 SECTIONS = {"env": EnvConfig, "policy": PolicyConfig, "ppo": PpoConfig, "run": RunConfig}
-ENV_PATHS = ("data", "split", "kinematic_model", "bake")  # files named in [env]
+ENV_PATHS = ("data", "split", "kinematic_model", "bake", "base_policy")  # files named in [env]
 CHOICES = {("env", "observation"): ("keys", "tracking"),
            ("env", "action_mode"): ("residual", "absolute"),
            ("env", "reward"): ("product", "sum"),
            ("env", "reference"): ("mocap", "kinematic"),
-           ("ppo", "schedule"): ("fixed", "adaptive")}
+           ("ppo", "schedule"): ("fixed", "adaptive"),
+           ("policy", "actor"): ("encoder_decoder", "mlp")}
 
 
 def _coerce(where: str, want: Any, value: Any) -> Any:
@@ -274,6 +290,9 @@ def _validate(cfg: TrainConfig) -> None:
                           f"(got {list(e.assist_range)})")
     if e.action_scale <= 0 or cfg.policy.init_std <= 0:
         raise ConfigError("config: env.action_scale and policy.init_std must be > 0")
+    if e.base_policy and (e.action_mode != "residual" or cfg.policy.actor != "mlp"):
+        raise ConfigError("config: env.base_policy trains a correction on that policy: it needs "
+                          'env.action_mode = "residual" and policy.actor = "mlp"')
 
 
 def load_config(path: str | Path) -> TrainConfig:

@@ -6,7 +6,8 @@ configured interval range; K = 1 for the "tracking" baseline, whose keys are the
 reference). The actor's observation is the core's ``observation_from_table`` (the builder
 behind ``build_observation``; group "policy"); the critic also sees group "critic", the
 privileged dense reference. Actions become PD targets
-exactly as the engine makes them (residual on the keys' slerp at t + 1/30, or absolute), so a
+exactly as the engine makes them (residual on the keys' slerp at t + 1/30, or absolute; or an
+exported base policy's targets plus the action × the planner's σ, ``trainer.residual``), so a
 policy behaves the same in training and in the add-on. The reward is the core's
 ``imitation_reward`` against the reference at the same instant. Episodes end on a fall, a reward
 averaged over a window below a threshold, a blow-up (terminations), or at the episode's last key
@@ -44,6 +45,7 @@ from blender_addon.core.sim import (
 
 from .config import EnvConfig
 from .reference import ReferenceBank
+from .residual import load_base_policy, planner_sigma
 from .sampler import StartSampler
 
 CONTROL_HZ = 30
@@ -61,6 +63,9 @@ class InbetweenEnv(VecEnv):
         self.sim = BatchSim(humanoid, cfg.num_envs, control_hz=CONTROL_HZ, threads=threads)
         self.num_envs = cfg.num_envs
         self.num_actions = self.sim.actuators.nu
+        # a correction on an exported policy: its PD targets + the action × σ
+        self.base_policy = load_base_policy(cfg, humanoid) if cfg.base_policy else None
+        self.sigma = planner_sigma(humanoid) if cfg.base_policy else None
         self.max_episode_length = int(round(cfg.max_episode_s * CONTROL_HZ))
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
         self.device = device
@@ -211,6 +216,9 @@ class InbetweenEnv(VecEnv):
     def ctrl_from_actions(self, actions: np.ndarray) -> np.ndarray:
         a = np.clip(np.nan_to_num(actions, nan=0.0), -self.cfg.action_clip, self.cfg.action_clip)
         a = a * self.cfg.action_scale
+        if self.base_policy is not None:
+            base = self.base_policy.act(self.obs["policy"].numpy(), self.base_ctrl())
+            return base + a * self.sigma
         return self.base_ctrl() + a if self.cfg.action_mode == "residual" else a
 
     # -- VecEnv ------------------------------------------------------------------------------
@@ -242,11 +250,12 @@ class InbetweenEnv(VecEnv):
         bad = blown | ~np.isfinite(terms.total)
         imitation = np.where(bad, 0.0, terms.total)  # the reported figure, whatever trains
         train = product_reward if self.cfg.reward == "product" else additive_reward
+        fell = sim.fallen(self.min_hips_m, self.min_head_m) & ~blown
         reward = np.where(bad, 0.0, train(terms, self.kernels))
         self.stats["imitation_sum"] += float(imitation.sum())
         self.stats["env_steps"] += self.num_envs
         self.reward_hist[np.arange(self.num_envs), self.k % self.window] = reward
-        fell = sim.fallen(self.min_hips_m, self.min_head_m) & ~blown
+        reward = reward + np.where(bad | fell, 0.0, self.cfg.alive_bonus)  # not in the low check
         low = (self.k >= self.window) & (self.reward_hist.mean(axis=1) < self.cfg.low_reward)
         terminated = fell | low | blown
         time_out = (self.k >= self.end) & ~terminated

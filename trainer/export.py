@@ -85,6 +85,18 @@ def _onnx_session(path: str):
     return ort.InferenceSession(path, opts, providers=["CPUExecutionProvider"])
 
 
+def _export_correction(cfg: TrainConfig, actor, obs: np.ndarray, out) -> dict:
+    """A correction run's export: its base policy's file plus the actor as one more fit."""
+    from .correction_export import export_corrected
+    from .residual import correction_fit, planner_sigma
+
+    sigma = planner_sigma(default_humanoid())
+    fit = correction_fit(actor, sigma, obs)
+    r = export_corrected(Path(cfg.env.base_policy), [(cfg.env.action_scale, fit)], sigma,
+                         Path(out), obs)
+    return {**r, "batch": int(len(obs))}
+
+
 def export_checkpoint(ckpt: str | Path, out: str | Path) -> dict:
     """Write ``out``; returns the spec and the measured parity."""
     import onnx
@@ -95,6 +107,8 @@ def export_checkpoint(ckpt: str | Path, out: str | Path) -> dict:
     if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
         raise CheckpointError(f"checkpoint {ckpt} holds observations of shape "
                               f"{tuple(obs.shape)}, expected [N, {OBS_DIM}]")
+    if cfg.env.base_policy:
+        return _export_correction(cfg, model.inner, obs.numpy(), out)
     spec = spec_for(cfg, int(state["iteration"]))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

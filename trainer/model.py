@@ -1,4 +1,5 @@
-"""The paper's encoder-decoder actor as an rsl_rl model class, and the rsl_rl model configs.
+"""The paper's encoder-decoder actor as an rsl_rl model class, a plain MLP actor for a
+correction on a base policy, and the rsl_rl model configs.
 
 The keyframe part of the observation (the OBS_LAYOUT fields named in ``KEY_FIELDS``) goes
 through the encoder to a latent z; z concatenated with the simulated part (``SIM_FIELDS``) goes
@@ -78,14 +79,30 @@ class EncoderDecoderActor(MLPModel):
                                           activation, output_gain)
 
 
+class CorrectionActor(MLPModel):
+    """rsl_rl ``MLPModel`` (normaliser, ELU MLP, Gaussian) whose last layer starts near zero:
+    a correction on a base policy that starts as the base policy itself."""
+
+    def __init__(self, obs: TensorDict, obs_groups: dict, obs_set: str, output_dim: int,
+                 hidden_dims=(256, 256), output_gain: float = 0.01, **kwargs):
+        super().__init__(obs, obs_groups, obs_set, output_dim, hidden_dims=hidden_dims,
+                         **kwargs)
+        with torch.no_grad():
+            self.mlp[-1].weight.mul_(output_gain)
+            self.mlp[-1].bias.zero_()
+
+
 OBS_GROUPS = {"actor": ["policy"], "critic": ["policy", "critic"]}
 
 
 def rsl_rl_models(p: PolicyConfig) -> tuple[dict, dict]:
     """(actor cfg, critic cfg) for rsl_rl's ``construct_algorithm``."""
-    actor = {"class_name": EncoderDecoderActor, "encoder_dims": list(p.encoder_dims),
-             "latent_dim": p.latent_dim, "decoder_dims": list(p.decoder_dims),
-             "activation": p.activation, "obs_normalization": p.obs_normalization,
+    if p.actor == "mlp":
+        shape = {"class_name": CorrectionActor, "hidden_dims": list(p.actor_dims)}
+    else:
+        shape = {"class_name": EncoderDecoderActor, "encoder_dims": list(p.encoder_dims),
+                 "latent_dim": p.latent_dim, "decoder_dims": list(p.decoder_dims)}
+    actor = {**shape, "activation": p.activation, "obs_normalization": p.obs_normalization,
              "output_gain": p.output_gain,
              "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": p.init_std,
                                   "std_type": "log", "std_range": list(p.std_range)}}

@@ -321,3 +321,25 @@ def test_sum_reward_trains_on_the_sum_and_reports_the_product(cfg):
         rewards[kind] = r.numpy()
         env.close()
     assert np.all(rewards["sum"] > rewards["product"])
+
+
+def test_the_alive_bonus_pays_every_step_that_does_not_fall(cfg):
+    """Same seed, same actions: with the bonus each step's reward is the bonus higher, except
+    on a step that ends in a fall (or a blow-up); the reported imitation reward is the same."""
+    out = {}
+    for bonus in (0.0, 0.5):
+        env = make_env(replace(cfg, env=replace(cfg.env, alive_bonus=bonus, pushes=False)))
+        env.take_stats()
+        steps = []
+        for _ in range(40):  # a large residual: some fall within 40 steps
+            _, r, done, _ = env.step(torch.full((env.num_envs, env.num_actions), 0.8))
+            steps.append((r.numpy().copy(), env.stats["falls"]))
+        out[bonus] = (steps, env.take_stats())
+        env.close()
+    assert out[0.0][1]["imitation_sum"] == pytest.approx(out[0.5][1]["imitation_sum"], rel=1e-9)
+    falls = out[0.5][1]["falls"]
+    assert falls == out[0.0][1]["falls"] and falls > 0
+    falls += out[0.5][1]["blow_ups"]
+    diff = np.concatenate([b[0] - a[0] for a, b in zip(out[0.0][0], out[0.5][0])])
+    assert np.sum(np.isclose(diff, 0.0, atol=1e-6)) == falls
+    assert np.sum(np.isclose(diff, 0.5, atol=1e-6)) == len(diff) - falls
