@@ -56,6 +56,9 @@ def _parser() -> argparse.ArgumentParser:
                         "inside, deterministic action, PolicySpec in the metadata)")
     ex.add_argument("checkpoint", type=Path)
     ex.add_argument("--out", type=Path, required=True, help="policy file to write (.onnx)")
+    ex.add_argument("--as-fit", action="store_true", help="a correction run (env.base_policy): "
+                    "write its actor as a fit (.npz) for scripts/planner_labels.py --correct "
+                    "FIT.npz:GAIN, GAIN its env.action_scale, instead of a policy file")
     ev = sub.add_parser("evaluate", help="in-between clips with the engine; metrics.json and "
                         "plots (Figure 3: reward over normalised time between keys)")
     ev.add_argument("--policy", required=True, help="ONNX policy file, 'planner' (the "
@@ -256,6 +259,12 @@ def cmd_train(args) -> int:
 def cmd_export(args) -> int:
     from .export import export_checkpoint
 
+    if args.as_fit:
+        from .residual import save_checkpoint_fit
+
+        gain = save_checkpoint_fit(args.checkpoint, args.out)
+        print(f"{args.out}: the actor as a fit; add it with --correct {args.out}:{gain:g}")
+        return 0
     r = export_checkpoint(args.checkpoint, args.out)
     print(f"{r['path']}: {r['spec'].summary()}; ONNX Runtime vs torch max |diff| "
           f"{r['parity_max_abs']:.2e} on {r['batch']} real observations")

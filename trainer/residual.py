@@ -55,3 +55,20 @@ def correction_fit(actor, sigma: np.ndarray, obs: np.ndarray) -> CorrectionFit:
     mean = norm._mean.detach().double().numpy().reshape(-1)
     scale = norm._std.detach().double().numpy().reshape(-1) + norm.eps
     return CorrectionFit(mean, scale, tuple(layers), probe_states(np.asarray(obs)))
+
+
+def save_checkpoint_fit(ckpt, out) -> float:
+    """Write a correction run's actor as a fit file; returns the gain it is added with."""
+    from blender_addon.core.defaults import default_humanoid
+
+    from .checkpoint import load_checkpoint
+    from .correction import save_fit
+    from .export import actor_from_checkpoint
+
+    state = load_checkpoint(ckpt)
+    cfg, model = actor_from_checkpoint(state)
+    if not cfg.env.base_policy:
+        raise ConfigError(f"{ckpt} is not a correction run (its config has no env.base_policy)")
+    obs = state["env"]["obs_policy"].numpy()
+    save_fit(correction_fit(model.inner, planner_sigma(default_humanoid()), obs), Path(out))
+    return float(cfg.env.action_scale)

@@ -84,3 +84,38 @@ def test_a_base_policy_that_observes_something_else_is_refused(base, tmp_path):
     with pytest.raises(ConfigError, match="its spec has observation 'keys' "
                                           "\\(config: 'tracking'\\)"):
         make_env(load_config(path))
+
+
+def test_the_actor_as_a_fit_adds_to_the_base_as_the_export_does(base, corrected, tmp_path):
+    """``trainer export --as-fit``, then ``scripts/planner_labels.py --correct FIT:GAIN`` on
+    the base: the same policy file as ``trainer export`` (how the shipped file is made)."""
+    import subprocess
+    import sys
+
+    from trainer_helpers import ROOT, run_cli
+
+    from trainer.correction import load_fit
+
+    out, _ = corrected
+    r = run_cli("export", str(out / "last.pt"), "--as-fit", "--out", str(tmp_path / "fit.npz"))
+    assert r.returncode == 0, r.stderr
+    assert f"--correct {tmp_path / 'fit.npz'}:1" in r.stdout
+    made = tmp_path / "made.onnx"
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "planner_labels.py"), "--policy",
+                        str(base), "--correct", f"{tmp_path / 'fit.npz'}:1", "--export",
+                        str(made)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    spec = expected_spec(default_humanoid())
+    obs = load_fit(tmp_path / "fit.npz").probe_obs.astype(np.float64)
+    zero = np.zeros((len(obs), spec.action_dim))
+    want = OnnxPolicy(out / "policy.onnx", spec).act(obs, zero)
+    assert np.max(np.abs(OnnxPolicy(made, spec).act(obs, zero) - want)) <= 1e-4
+
+
+def test_as_fit_on_a_run_without_a_base_policy_is_a_clear_error(base, tmp_path):
+    from trainer_helpers import run_cli
+
+    run = base.parent / "last.pt"
+    r = run_cli("export", str(run), "--as-fit", "--out", str(tmp_path / "fit.npz"))
+    assert r.returncode != 0 and "is not a correction run" in r.stderr
+    assert not (tmp_path / "fit.npz").exists()
