@@ -1,11 +1,12 @@
 """Where a bake's jerk comes from: each joint's jerk, the planner's and a smooth baseline's.
 
-    python scripts/jerk_by_joint.py CLIP.bvh [--seconds 6] [--seed 0]
+    python scripts/jerk_by_joint.py CLIP.bvh [--seconds 6] [--seed 0] [--guided-noise S]
 
 Keys every 1 s. Per joint (m/s³, 30 fps joint positions): the planner's bake (the defaults,
-one ``core.request`` run, as the add-on makes it), the key tracker held up by full assist while
-it follows the mocap itself (what the body's PD servos and contacts do when nothing is
-sampled), and the mocap. Baseline and candidate in the same run.
+one ``core.request`` run, as the add-on makes it; ``--guided-noise``: its guided first plan's
+noise share), the shipped policy alone (the guided plan's base), the key tracker held up by
+full assist while it follows the mocap itself (what the body's PD servos and contacts do when
+nothing is sampled), and the mocap. Baseline and candidate in the same run.
 """
 
 from __future__ import annotations
@@ -36,15 +37,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("clip", type=Path)
     p.add_argument("--seconds", type=float, default=6.0)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--guided-noise", type=float, default=None)
     args = p.parse_args(argv)
     clip = without_bind_pose(load_bvh_clip(args.clip).clip)
     clip = clip.cut(0, min(clip.num_frames, int(round(args.seconds * clip.fps)) + 1))
     keys = keys_every(clip, 1.0)
-    planned = inbetween_result(run(InbetweenRequest(keys, seed=args.seed)))
+    config = None
+    if args.guided_noise is not None:
+        from blender_addon.core.planner import PlannerConfig
+
+        config = PlannerConfig(guided_noise_scale=args.guided_noise)
+    planned = inbetween_result(run(InbetweenRequest(keys, seed=args.seed,
+                                                    planner_config=config)))
+    policy = inbetween_result(run(InbetweenRequest(keys, controller="policy")))
     tracker = prepare(InbetweenRequest(keys, controller="tracker", reference="slerp"))
     held = inbetween_result(run_inbetween(keys, controller=tracker.controller,
                                           humanoid=tracker.humanoid, assist=1.0, reference=clip))
-    cols = {"planner": per_joint(planned.clip), "tracker, assist 1, on the mocap":
+    cols = {"planner": per_joint(planned.clip), "policy": per_joint(policy.clip),
+            "tracker, assist 1, on the mocap":
             per_joint(held.clip), "mocap": per_joint(clip)}
     print(f"{'joint':12s} " + " | ".join(cols))
     for j, name in enumerate(JOINT_NAMES):
@@ -52,7 +62,8 @@ def main(argv: list[str] | None = None) -> int:
     mocap = cols["mocap"].mean()
     print("mean         " + " | ".join(f"{v.mean():8.0f} ({v.mean() / mocap:.2f} x)"
                                        for v in cols.values()))
-    print(f"planner fell: {planned.report.fell}; tracker fell: {held.report.fell}")
+    print(f"planner fell: {planned.report.fell}; policy fell: {policy.report.fell}; "
+          f"tracker fell: {held.report.fell}")
     return 0
 
 
