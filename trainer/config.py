@@ -76,6 +76,9 @@ class EnvConfig:
     """Added to the training reward at every step that does not end in a fall (not to what
     the low-reward end averages; logs and evaluation report the imitation reward without it):
     staying up pays on its own."""
+    target_jerk_cost: float = 0.0
+    """Subtracted from the training reward per step: this × the mean squared second difference
+    of the PD targets over the last three control steps (rad²): a cost on jerky control."""
     velocity_kernel: float = 1.0
     """k of the joint-velocity term in the training reward (ScaDiver's: 1). Logs and evaluation
     always report the product with k = 1. Measured: 0.1 (DeepMimic's scale) raised the

@@ -81,6 +81,10 @@ class InbetweenEnv(VecEnv):
             setattr(self, name, np.zeros(n, dtype=np.int64))
         self.reward_hist = np.zeros((n, self.window))
         self.assist = np.zeros(n)  # each episode's assist level (0: fully physical)
+        # the PD targets of the last two control steps (for the target-jerk cost) and how
+        # many of them belong to the running episode
+        self.ctrl_hist = np.zeros((2, n, self.num_actions))
+        self.ctrl_count = np.zeros(n, dtype=np.int64)
         self.stats = {"episodes": 0, "falls": 0, "low_reward": 0, "time_outs": 0, "blow_ups": 0,
                       "imitation_sum": 0.0, "env_steps": 0, "assisted": 0, "assisted_falls": 0}
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -116,6 +120,7 @@ class InbetweenEnv(VecEnv):
         self.f0[ids] = self.bank.start[clip] + frame
         self.end[ids] = np.minimum(keys * K, self.max_episode_length)
         self.k[ids] = 0
+        self.ctrl_count[ids] = 0
         self.push_seed[ids] = self.rng.integers(0, 2**31, len(ids))
         if self.cfg.assist_fraction > 0:  # no draws otherwise: older runs resume unchanged
             on = self.rng.random(len(ids)) < self.cfg.assist_fraction
@@ -256,6 +261,7 @@ class InbetweenEnv(VecEnv):
         self.stats["env_steps"] += self.num_envs
         self.reward_hist[np.arange(self.num_envs), self.k % self.window] = reward
         reward = reward + np.where(bad | fell, 0.0, self.cfg.alive_bonus)  # not in the low check
+        reward = reward - self._target_jerk_cost(ctrl)
         low = (self.k >= self.window) & (self.reward_hist.mean(axis=1) < self.cfg.low_reward)
         terminated = fell | low | blown
         time_out = (self.k >= self.end) & ~terminated
@@ -272,6 +278,18 @@ class InbetweenEnv(VecEnv):
                   "log": {"/reward/step_mean": float(reward.mean())}}
         return (self.obs, torch.from_numpy(reward.astype(np.float32)),
                 torch.from_numpy(done.astype(np.int64)), extras)
+
+    def _target_jerk_cost(self, ctrl: np.ndarray) -> np.ndarray:
+        """[N]: ``target_jerk_cost`` × the mean squared second difference of the PD targets
+        over the last three control steps (rad²; 0 until an episode has three)."""
+        h, w = self.ctrl_hist, self.cfg.target_jerk_cost
+        cost = np.zeros(self.num_envs)
+        if w > 0:
+            on = self.ctrl_count >= 2
+            cost[on] = w * np.mean((ctrl - 2 * h[0] + h[1])[on] ** 2, axis=1)
+        h[1], h[0] = h[0], ctrl
+        self.ctrl_count += 1
+        return cost
 
     def _count(self, fell, low, blown, time_out, ids) -> None:
         s = self.stats
@@ -301,6 +319,8 @@ class InbetweenEnv(VecEnv):
         out.update(sim_state=torch.from_numpy(states), time_s=torch.from_numpy(self.sim.time_s),
                    reward_hist=torch.from_numpy(self.reward_hist.copy()),
                    assist=torch.from_numpy(self.assist.copy()),
+                   ctrl_hist=torch.from_numpy(self.ctrl_hist.copy()),
+                   ctrl_count=torch.from_numpy(self.ctrl_count.copy()),
                    obs_policy=self.obs["policy"].clone(), obs_critic=self.obs["critic"].clone(),
                    rng=self.rng.bit_generator.state, sampler=self.sampler.state_dict(),
                    num_frames=int(self.bank.num_frames))
@@ -322,6 +342,9 @@ class InbetweenEnv(VecEnv):
         for name in INT_FIELDS:
             setattr(self, name, state[name].numpy().copy())
         self.reward_hist = state["reward_hist"].numpy().copy()
+        if "ctrl_hist" in state:  # older checkpoints: the cost starts again after 2 steps
+            self.ctrl_hist = state["ctrl_hist"].numpy().copy()
+            self.ctrl_count = state["ctrl_count"].numpy().copy()
         if "assist" in state:  # checkpoints from before the assist: none was on
             self.assist = state["assist"].numpy().copy()
         self.sim.time_s[:] = state["time_s"].numpy()

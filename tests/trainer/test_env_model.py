@@ -343,3 +343,20 @@ def test_the_alive_bonus_pays_every_step_that_does_not_fall(cfg):
     diff = np.concatenate([b[0] - a[0] for a, b in zip(out[0.0][0], out[0.5][0])])
     assert np.sum(np.isclose(diff, 0.0, atol=1e-6)) == falls
     assert np.sum(np.isclose(diff, 0.5, atol=1e-6)) == len(diff) - falls
+
+
+def test_the_target_jerk_cost_is_the_second_difference_of_the_pd_targets(cfg):
+    env = make_env(replace(cfg, env=replace(cfg.env, target_jerk_cost=2.0, pushes=False)))
+    try:
+        rng = np.random.default_rng(0)
+        c = rng.normal(size=(4, env.num_envs, env.num_actions))
+        env.ctrl_count[:] = 0
+        assert np.all(env._target_jerk_cost(c[0]) == 0) and np.all(env._target_jerk_cost(c[1]) == 0)
+        want = 2.0 * np.mean((c[2] - 2 * c[1] + c[0]) ** 2, axis=1)
+        assert np.allclose(env._target_jerk_cost(c[2]), want)
+        env._reset_envs(np.array([0]))  # a new episode does not pay for the last one's targets
+        got = env._target_jerk_cost(c[3])
+        assert got[0] == 0 and np.allclose(got[1:], 2.0 * np.mean(
+            (c[3] - 2 * c[2] + c[1])[1:] ** 2, axis=1))
+    finally:
+        env.close()
