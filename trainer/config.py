@@ -105,7 +105,8 @@ class EnvConfig:
     the keys' slerp as the residual base: PPO then trains a correction on top of it, in units
     of the planner's sampling noise σ on the coordinates it samples (0 elsewhere), and
     ``trainer export`` folds that correction into the base file. Its spec must match
-    ``observation``, ``reference`` and ``velocity_lead_s``. Empty: the keys' slerp."""
+    ``observation``, ``reference``, ``velocity_lead_s`` and ``action_mode``. Empty: the keys'
+    slerp."""
     failure_weight: float = 0.7
     """Share of episode starts drawn towards 1 s segments where episodes failed recently
     (0: uniform over clips and times)."""
