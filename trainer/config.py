@@ -135,7 +135,8 @@ class PolicyConfig:
     std_range: tuple[float, float] = (0.005, 1.0)
     """The action std is clamped to this range."""
     output_gain: float = 0.01
-    """Scale of the decoder's last layer at init: the untrained residual policy ≈ the keys."""
+    """Scale of the actor's last layer at init: the untrained residual policy ≈ its base (the
+    keys, or ``env.base_policy``)."""
     obs_normalization: bool = True
     """Empirical observation normaliser (exported inside the ONNX graph)."""
 
@@ -294,9 +295,12 @@ def _validate(cfg: TrainConfig) -> None:
                           f"(got {list(e.assist_range)})")
     if e.action_scale <= 0 or cfg.policy.init_std <= 0:
         raise ConfigError("config: env.action_scale and policy.init_std must be > 0")
-    if e.base_policy and (e.action_mode != "residual" or cfg.policy.actor != "mlp"):
+    # the correction is exported as a fit, whose MLP is ELU between layers (trainer.correction)
+    if e.base_policy and (e.action_mode != "residual" or cfg.policy.actor != "mlp"
+                          or cfg.policy.activation != "elu"):
         raise ConfigError("config: env.base_policy trains a correction on that policy: it needs "
-                          'env.action_mode = "residual" and policy.actor = "mlp"')
+                          'env.action_mode = "residual", policy.actor = "mlp" and '
+                          'policy.activation = "elu"')
 
 
 def load_config(path: str | Path) -> TrainConfig:

@@ -38,6 +38,14 @@ def layout_indices(names: tuple[str, ...]) -> list[int]:
     return out
 
 
+def quiet_output(mlp: nn.Sequential, gain: float) -> None:
+    """Scale ``mlp``'s last layer by ``gain`` and zero its bias: an untrained residual actor
+    then adds next to nothing to its base."""
+    with torch.no_grad():
+        mlp[-1].weight.mul_(gain)
+        mlp[-1].bias.zero_()
+
+
 class KeyframeEncoderDecoder(nn.Module):
     """``x`` [B, OBS_DIM] (normalised) -> action mean [B, num_actions]."""
 
@@ -49,10 +57,7 @@ class KeyframeEncoderDecoder(nn.Module):
         self.register_buffer("sim_idx", torch.tensor(sim_idx, dtype=torch.long))
         self.encoder = MLP(len(key_idx), latent_dim, list(encoder_dims), activation)
         self.decoder = MLP(latent_dim + len(sim_idx), num_actions, list(decoder_dims), activation)
-        last = self.decoder[-1]
-        with torch.no_grad():
-            last.weight.mul_(output_gain)
-            last.bias.zero_()
+        quiet_output(self.decoder, output_gain)
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         return self.encoder(x.index_select(-1, self.key_idx))
@@ -87,9 +92,7 @@ class CorrectionActor(MLPModel):
                  hidden_dims=(256, 256), output_gain: float = 0.01, **kwargs):
         super().__init__(obs, obs_groups, obs_set, output_dim, hidden_dims=hidden_dims,
                          **kwargs)
-        with torch.no_grad():
-            self.mlp[-1].weight.mul_(output_gain)
-            self.mlp[-1].bias.zero_()
+        quiet_output(self.mlp, output_gain)
 
 
 OBS_GROUPS = {"actor": ["policy"], "critic": ["policy", "critic"]}

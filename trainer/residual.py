@@ -29,14 +29,14 @@ def load_base_policy(cfg: EnvConfig, humanoid):
     from blender_addon.core.controllers import OnnxPolicy
     from blender_addon.core.defaults import expected_spec
 
+    from .config import TrainConfig
+    from .export import spec_for
+
     policy = OnnxPolicy(Path(cfg.base_policy), expected_spec(humanoid))
-    spec = policy.spec
-    followed = "kinematic" if cfg.reference == "kinematic" else "slerp"  # as trainer.export
-    wanted = {"observation": cfg.observation, "reference": followed,
-              "velocity_lead_s": cfg.velocity_lead_s, "action_mode": cfg.action_mode}
-    got = {"observation": spec.observation, "reference": spec.reference,
-           "velocity_lead_s": float(spec.velocity_lead_s), "action_mode": spec.action_mode}
-    wrong = [f"{k} {got[k]!r} (config: {v!r})" for k, v in wanted.items() if got[k] != v]
+    trained = spec_for(TrainConfig(env=cfg), 0)  # what a policy trained on cfg would say
+    fields = ("observation", "reference", "velocity_lead_s", "action_mode")
+    wrong = [f"{k} {getattr(policy.spec, k)!r} (config: {getattr(trained, k)!r})"
+             for k in fields if getattr(policy.spec, k) != getattr(trained, k)]
     if wrong:
         raise ConfigError(f"env.base_policy {cfg.base_policy}: its spec has " + ", ".join(wrong))
     return policy

@@ -74,6 +74,15 @@ def test_a_base_policy_needs_the_mlp_actor(base, tmp_path):
         tiny_config(tmp_path / "c.toml", env={"base_policy": str(base)})
 
 
+
+def test_a_base_policy_needs_the_activation_its_exported_fit_has(base, tmp_path):
+    from trainer.errors import ConfigError
+
+    policy = {**CORRECTION["policy"], "activation": "tanh"}
+    with pytest.raises(ConfigError, match='policy.activation = "elu"'):
+        tiny_config(tmp_path / "c.toml", env={"base_policy": str(base)}, policy=policy)
+
+
 def test_a_base_policy_that_observes_something_else_is_refused(base, tmp_path):
     from trainer.config import load_config
     from trainer.errors import ConfigError
