@@ -3,7 +3,7 @@ them the state decides.
 
     python scripts/planner_labels.py CLIP.bvh ... --out DIR [--seconds 4] [--every 0.1]
         [--horizon 0.5] [--seeds 0 1] [--label chosen|improvement] [--candidates 256]
-        [--samples 550] [--policy FILE] [--threads 1] [--random-pushes SEED]
+        [--samples 550] [--policy FILE] [--threads 1] [--random-pushes SEED] [--speed LO HI]
     python scripts/planner_labels.py --fit DIR
     python scripts/planner_labels.py CLIP.bvh ... --evaluate [--correct DIR:GAIN ...]
     python scripts/planner_labels.py --fit-mlp DIR [DIR ...] --out FIT.npz
@@ -17,7 +17,8 @@ offset over the policy's PD targets, in units of the sampling noise, on the samp
 what the search would add to the policy there. With ``--label improvement`` it is instead the
 policy's one-step improvement there (``core.improvement``: ``--candidates`` offsets held for
 0.1 s, the policy alone to the horizon, weighted by the planner's cost). With
-``--random-pushes`` the policy's run is pushed at random and the windows feel the same pushes. One
+``--random-pushes`` the policy's run is pushed at random and the windows feel the same pushes; with
+``--speed LO HI`` each clip is played at its own speed in [LO, HI] (slowed walks). One
 ``DIR/<clip>.npz`` per clip (the policy's observation at each state too); clips already there
 are skipped, so a run resumes.
 
@@ -100,8 +101,19 @@ def _drive(keys, args, random_push_seed: int | None = None):
                                    reference=plan.reference, random_push_seed=random_push_seed)
 
 
-def _keys(path: Path, seconds: float):
+def _clip_speed(path: Path, args) -> float:
+    """``--speed LO HI``: each clip's own playback speed, drawn evenly in [LO, HI] from its
+    name, the same on every run (1 without the option)."""
+    if args.speed is None:
+        return 1.0
+    lo, hi = args.speed
+    return lo + (hi - lo) * (zlib.crc32(path.stem.encode()) % 10007) / 10006
+
+
+def _keys(path: Path, seconds: float, speed: float = 1.0):
     clip = without_bind_pose(load_bvh_clip(path).clip)
+    if speed != 1.0:
+        clip = clip.played_at(speed)
     clip = clip.cut(0, min(clip.num_frames, int(round(seconds * clip.fps)) + 1))
     return keys_every(clip, 1.0)
 
@@ -110,7 +122,7 @@ def evaluate(paths: list[Path], args) -> None:
     """Each clip's time to the (corrected) policy's fall, then the mean."""
     times, falls = [], 0
     for path in paths:
-        keys = _keys(path, args.seconds)
+        keys = _keys(path, args.seconds, _clip_speed(path, args))
         fall = _drive(keys, args, _clip_push_seed(path, args))[2].report.fall_times_s
         times.append(fall[0] if fall else float(keys.times_s[-1] - keys.times_s[0]))
         falls += bool(fall)
@@ -156,7 +168,8 @@ def distil_file(folders: list[Path], fits: list, out: Path) -> None:
 
 
 def label_clip(path: Path, args) -> dict:
-    keys = _keys(path, args.seconds)
+    speed = _clip_speed(path, args)
+    keys = _keys(path, args.seconds, speed)
     pushes_seed = _clip_push_seed(path, args)
     plan, policy, driven = _drive(keys, args, pushes_seed)
     fall = driven.report.fall_times_s
@@ -196,7 +209,7 @@ def label_clip(path: Path, args) -> dict:
            for name, v in rows.items()}
     return {**out, "policy_fall_s": np.float64(fall[0] if fall else -1.0),
             "seeds": np.asarray(args.seeds), "label": np.asarray(args.label),
-            "horizon_s": np.float64(args.horizon),
+            "horizon_s": np.float64(args.horizon), "speed": np.float64(speed),
             "push_seed": np.int64(-1 if pushes_seed is None else pushes_seed),
             "push_start_s": np.asarray([p.start_s for p in driven.report.pushes], np.float64)}
 
@@ -265,6 +278,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--random-pushes", type=int, default=None, metavar="SEED",
                     help="push the driving policy at random (150-300 N, 0.2 s, every 2-4 s; "
                     "each clip its own schedule from SEED), the labels' windows too")
+    ap.add_argument("--speed", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                    help="play each clip at its own speed in [LO, HI] (0.5: half speed), "
+                         "drawn from its name")
     ap.add_argument("--evaluate", action="store_true",
                     help="only run the (corrected) policy on the clips: time to its fall")
     ap.add_argument("--export", type=Path, metavar="FILE.onnx",

@@ -37,6 +37,18 @@ def test_a_dense_motion_from_a_later_key_keeps_its_times(bandai_walk):
     np.testing.assert_allclose(dense.sample(shifted.times_s)[0], shifted.root_pos_m, atol=1e-9)
 
 
+def test_a_motion_played_slower_passes_the_same_poses_later_at_its_own_rate(bandai_walk):
+    clip = bandai_walk.clip.cut(0, 61)
+    slow = clip.played_at(0.5)
+    assert slow.fps == pytest.approx(clip.fps) and slow.num_frames == 2 * clip.num_frames - 1
+    assert slow.duration_s == pytest.approx(2 * clip.duration_s)
+    np.testing.assert_allclose(slow.root_pos_m[::2], clip.root_pos_m, atol=1e-6)
+    np.testing.assert_allclose(np.abs(np.sum(slow.local_quat_wxyz[::2] * clip.local_quat_wxyz,
+                                             -1)), 1.0, atol=1e-6)
+    with pytest.raises(ValueError, match="positive"):
+        clip.played_at(0.0)
+
+
 def test_uneven_keys_have_no_frame_rate_and_a_cut_keeps_what_each_key_sets(bandai_walk):
     clip = bandai_walk.clip
     frames = np.array([0, 20, 50, 90])

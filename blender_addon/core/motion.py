@@ -144,6 +144,16 @@ class Motion:
         root, rot = self.sample(self.times_s[0] + np.arange(n) / fps)
         return Motion.at_rate(root, rot, fps, self.skeleton, self.name, float(self.times_s[0]))
 
+    def played_at(self, speed: float) -> Motion:
+        """The motion played ``speed`` times as fast (0.5: half speed), resampled back to its
+        own frame rate (root linear, rotations slerped); the joint set is dropped."""
+        if speed <= 0 or not np.isfinite(speed):
+            raise ValueError(f"a playback speed must be positive, not {speed}")
+        fps = self.fps
+        t0 = float(self.times_s[0])
+        played = replace(self, times_s=t0 + (self.times_s - t0) / speed, joint_set=None)
+        return played.resampled(fps)
+
     def cut(self, start: int = 0, stop: int | None = None) -> Motion:
         """Poses ``start:stop``, their times counted from the first of them."""
         sl = slice(start, stop)

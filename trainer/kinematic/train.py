@@ -55,7 +55,7 @@ def speed_copies(clips, speed_range: float, copies: int):
     names, roots, rots = list(clips.names), list(clips.root_pos_m), list(clips.local_quat_wxyz)
     for v in speeds:
         for n, r, q in zip(clips.names, clips.root_pos_m, clips.local_quat_wxyz):
-            c = Motion.at_rate(r, q, 30.0 * v, skeleton, n).resampled(30.0)
+            c = Motion.at_rate(r, q, 30.0, skeleton, n).played_at(v)
             if c.num_frames >= 3:
                 names.append(f"{n}@x{v:.2f}")
                 roots.append(c.root_pos_m)
