@@ -120,3 +120,18 @@ def test_pushed_labels_follow_each_clips_own_schedule_and_record_its_seed(tmp_pa
     assert not np.allclose(pushed["obs"][:n][~before], plain["obs"][:n][~before])
     namespace = labels.argparse.Namespace(random_pushes=1)
     assert labels._clip_push_seed(BANDAI_10S, namespace) != int(pushed["push_seed"])
+
+
+def test_speed_plays_each_clip_at_its_own_speed_in_the_range_the_same_on_every_run():
+    labels = _script()
+    args = labels.argparse.Namespace(speed=(0.55, 0.85))
+    speeds = [labels._clip_speed(Path(f"clip_{i}.bvh"), args) for i in range(20)]
+    assert all(0.55 <= v <= 0.85 for v in speeds) and np.ptp(speeds) > 0.1
+    assert labels._clip_speed(Path("clip_3.bvh"), args) == speeds[3]
+    assert labels._clip_speed(BANDAI_WALK, labels.argparse.Namespace(speed=None)) == 1.0
+    own, slow = labels._keys(BANDAI_WALK, 2.0), labels._keys(BANDAI_WALK, 2.0, 0.5)
+    assert slow.duration_s == own.duration_s  # the same seconds of keys, less of the motion
+    np.testing.assert_allclose(slow.root_pos_m[0], own.root_pos_m[0], atol=1e-6)
+    own_m = np.linalg.norm(own.root_pos_m[-1, :2] - own.root_pos_m[0, :2])
+    slow_m = np.linalg.norm(slow.root_pos_m[-1, :2] - slow.root_pos_m[0, :2])
+    assert slow_m < 0.7 * own_m
