@@ -286,6 +286,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--export", type=Path, metavar="FILE.onnx",
                     help="write the policy with the --correct fits folded into its graph")
     args = ap.parse_args(argv)
+    if args.speed is not None and not 0 < args.speed[0] <= args.speed[1]:
+        ap.error(f"--speed needs 0 < LO <= HI, not {args.speed[0]:g} {args.speed[1]:g}")
     # once per run, not per clip: a ridge fit reads its whole label folder
     args.fits = [parse_correction(c, args.z_clip) for c in args.correct]
     if args.fit:

@@ -6,6 +6,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 from fixture_paths import BANDAI_10S, BANDAI_WALK
 
 from blender_addon.core.defaults import default_humanoid
@@ -135,3 +136,9 @@ def test_speed_plays_each_clip_at_its_own_speed_in_the_range_the_same_on_every_r
     own_m = np.linalg.norm(own.root_pos_m[-1, :2] - own.root_pos_m[0, :2])
     slow_m = np.linalg.norm(slow.root_pos_m[-1, :2] - slow.root_pos_m[0, :2])
     assert slow_m < 0.7 * own_m
+
+
+def test_a_speed_range_that_is_not_positive_and_rising_is_refused(capsys):
+    with pytest.raises(SystemExit):
+        _script().main([str(BANDAI_WALK), "--evaluate", "--speed", "0.9", "0.5"])
+    assert "--speed needs 0 < LO <= HI" in capsys.readouterr().err
