@@ -123,7 +123,7 @@ def test_pushed_labels_follow_each_clips_own_schedule_and_record_its_seed(tmp_pa
     assert labels._clip_push_seed(BANDAI_10S, namespace) != int(pushed["push_seed"])
 
 
-def test_speed_plays_each_clip_at_its_own_speed_in_the_range_the_same_on_every_run():
+def test_speed_plays_each_clip_at_its_own_speed_in_the_range_the_same_on_every_run(tmp_path):
     labels = _script()
     args = labels.argparse.Namespace(speed=(0.55, 0.85))
     speeds = [labels._clip_speed(Path(f"clip_{i}.bvh"), args) for i in range(20)]
@@ -136,6 +136,9 @@ def test_speed_plays_each_clip_at_its_own_speed_in_the_range_the_same_on_every_r
     own_m = np.linalg.norm(own.root_pos_m[-1, :2] - own.root_pos_m[0, :2])
     slow_m = np.linalg.norm(slow.root_pos_m[-1, :2] - slow.root_pos_m[0, :2])
     assert slow_m < 0.7 * own_m
+    args = ["--out", str(tmp_path), "--samples", "20", "--seconds", "2", "--every", "0.3"]
+    assert labels.main([str(BANDAI_WALK), *args, "--speed", "0.5", "0.5"]) == 0
+    assert float(np.load(tmp_path / f"{BANDAI_WALK.stem}.npz")["speed"]) == 0.5  # recorded
 
 
 def test_a_speed_range_that_is_not_positive_and_rising_is_refused(capsys):

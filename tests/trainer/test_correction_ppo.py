@@ -74,7 +74,6 @@ def test_a_base_policy_needs_the_mlp_actor(base, tmp_path):
         tiny_config(tmp_path / "c.toml", env={"base_policy": str(base)})
 
 
-
 def test_a_base_policy_needs_the_activation_its_exported_fit_has(base, tmp_path):
     from trainer.errors import ConfigError
 
